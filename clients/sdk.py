@@ -1,5 +1,10 @@
 """``Client`` / ``AsyncClient`` and their ``Job`` handles. Imports only httpx, pydantic and
-``forcegrasp.api``."""
+``forcegrasp.api``.
+
+Meshes: ``generate(..., return_mesh=True)`` answers grasps whose ``hand_mesh()`` and
+``save_ply(path, object=mesh)`` work at once: the client fetches ``GET /v1/hand`` (faces and parts)
+once, caches it (``Client.hand()``) and hands it to the grasps. No numpy or torch is involved.
+"""
 
 from __future__ import annotations
 
@@ -150,6 +155,7 @@ def _generate_params(
     method: str,
     return_maps: bool,
     score: bool,
+    return_mesh: bool = False,
 ) -> dict[str, Any]:
     return {
         **_object_params(gravity, units),
@@ -158,7 +164,12 @@ def _generate_params(
         "method": method,
         "return_maps": bool(return_maps),
         "score": bool(score),
+        "return_mesh": bool(return_mesh),
     }
+
+
+def _has_meshes(res: Any) -> bool:
+    return isinstance(res, api.GenerateResponse) and any(g.mesh is not None for g in res.grasps)
 
 
 def _hands_params(
@@ -213,7 +224,10 @@ class Job:
         while True:
             rec = self.refresh()
             if waiting.ended(rec):
-                return _job_result(rec)
+                res = _job_result(rec)
+                if _has_meshes(res):
+                    res.use_hand(self.client.hand())
+                return res
             time.sleep(poll_s)
 
     def __repr__(self) -> str:
@@ -267,6 +281,7 @@ class Client:
         transport: httpx.BaseTransport | None = None,
     ) -> None:
         self.retry = retry or RetryPolicy()
+        self._hand: api.HandModel | None = None
         self._http = httpx.Client(
             **_http_options(base_url, api_key, timeout_s), transport=transport
         )
@@ -334,19 +349,31 @@ class Client:
         method: str = "physics",
         return_maps: bool = False,
         score: bool = False,
+        return_mesh: bool = False,
         format: str | None = None,
         wait: bool = True,
         progress: ProgressCallback | None = None,
     ) -> api.GenerateResponse:
         """``n`` grasps of ``mesh`` in its own frame. When the server queues the request (large
-        ``n``), waits for the job (``wait=False``: returns the ``Job`` instead)."""
-        params = _generate_params(gravity, units, n, seed, method, return_maps, score)
+        ``n``), waits for the job (``wait=False``: returns the ``Job`` instead). ``return_mesh``:
+        each grasp carries its hand vertices (``Grasp.hand_mesh()``, ``Grasp.save_ply()``)."""
+        params = _generate_params(gravity, units, n, seed, method, return_maps, score, return_mesh)
         resp = self._request("POST", "/v1/grasps", **_multipart(mesh, format, params))
         body = _decode(resp)
         if resp.status_code == 202:
             job = Job(self, body["job_id"])
             return job.wait(progress=progress) if wait else job  # type: ignore[return-value]
-        return api.GenerateResponse.model_validate(body)
+        res = api.GenerateResponse.model_validate(body)
+        if _has_meshes(res):
+            res.use_hand(self.hand())
+        return res
+
+    def hand(self, refresh: bool = False) -> api.HandModel:
+        """``GET /v1/hand``: the served hand's faces, parts and names (fetched once, then cached;
+        ``refresh``: ask again, e.g. after the server was restarted with another hand)."""
+        if self._hand is None or refresh:
+            self._hand = api.HandModel.model_validate(self._json("GET", "/v1/hand"))
+        return self._hand
 
     def stability(
         self,
@@ -426,7 +453,10 @@ class AsyncJob:
         while True:
             rec = await self.refresh()
             if waiting.ended(rec):
-                return _job_result(rec)
+                res = _job_result(rec)
+                if _has_meshes(res):
+                    res.use_hand(await self.client.hand())
+                return res
             await asyncio.sleep(poll_s)
 
 
@@ -442,6 +472,7 @@ class AsyncClient:
         transport: httpx.AsyncBaseTransport | None = None,
     ) -> None:
         self.retry = retry or RetryPolicy()
+        self._hand: api.HandModel | None = None
         self._http = httpx.AsyncClient(
             **_http_options(base_url, api_key, timeout_s), transport=transport
         )
@@ -491,17 +522,27 @@ class AsyncClient:
         method: str = "physics",
         return_maps: bool = False,
         score: bool = False,
+        return_mesh: bool = False,
         format: str | None = None,
         wait: bool = True,
         progress: ProgressCallback | None = None,
     ) -> api.GenerateResponse:
-        params = _generate_params(gravity, units, n, seed, method, return_maps, score)
+        params = _generate_params(gravity, units, n, seed, method, return_maps, score, return_mesh)
         resp = await self._request("POST", "/v1/grasps", **_multipart(mesh, format, params))
         body = _decode(resp)
         if resp.status_code == 202:
             job = AsyncJob(self, body["job_id"])
             return await job.wait(progress=progress) if wait else job  # type: ignore[return-value]
-        return api.GenerateResponse.model_validate(body)
+        res = api.GenerateResponse.model_validate(body)
+        if _has_meshes(res):
+            res.use_hand(await self.hand())
+        return res
+
+    async def hand(self, refresh: bool = False) -> api.HandModel:
+        """``GET /v1/hand`` (cached; see ``Client.hand``)."""
+        if self._hand is None or refresh:
+            self._hand = api.HandModel.model_validate(await self._json("GET", "/v1/hand"))
+        return self._hand
 
     async def stability(
         self,

@@ -6,16 +6,26 @@ expressed in metres. When a mesh was given in millimetres, multiply the caller's
 ``object.scale_applied`` to get the frame the hand lives in; ``object.scale_applied`` is 1.0 for a
 metre mesh. Rotations are axis-angle in radians, forces in newtons.
 
+Meshes: ``params.return_mesh`` adds each grasp's posed hand vertices as ``Grasp.mesh``
+(``GraspMesh``: base64 of little-endian float32 (V, 3), in that same caller's frame and metres as
+``hand`` and ``joints``); ``GET /v1/hand`` gives the faces, the part of each vertex and the names once
+(``HandModel``). The arrays are encoded as ``forcegrasp.encoding`` describes.
+
 Errors are always ``ErrorResponse``: a stable machine-readable ``code`` and a readable ``message``.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
 from enum import StrEnum
+from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
+
+from forcegrasp import encoding, meshfiles
 
 MeshFormat = Literal["obj", "stl", "ply", "off", "glb", "gltf"]
 MESH_FORMATS: tuple[str, ...] = ("obj", "stl", "ply", "off", "glb", "gltf")
@@ -116,6 +126,10 @@ class GenerateParams(_ObjectParams):
     method: str = Field("physics", max_length=64, description="registered generation method")
     return_maps: bool = Field(False, description="include per-point contact/part/force maps")
     score: bool = Field(False, description="run the stability scores on each grasp")
+    return_mesh: bool = Field(
+        default=False,
+        description="include each grasp's posed hand vertices (Grasp.mesh; faces: GET /v1/hand)",
+    )
 
 
 class GenerateRequest(GenerateParams):
@@ -194,6 +208,55 @@ class StabilityScores(BaseModel):
     errors: dict[str, str] = Field(default_factory=dict)
 
 
+class GraspMesh(BaseModel):
+    """One grasp's posed hand vertices (``params.return_mesh``): the caller's frame in metres, the
+    frame and units of the grasp's ``hand`` and ``joints``. Faces and parts: ``GET /v1/hand``."""
+
+    vertices: str = Field(..., description="base64 of little-endian float32 (V, 3), row-major")
+    shape: list[int] = Field(..., min_length=2, max_length=2, description="[V, 3]")
+    dtype: Literal["float32"] = "float32"
+    units: Literal["m"] = "m"
+
+    def decode(self) -> list[tuple[float, float, float]]:
+        """The (V, 3) vertices as V tuples, metres."""
+        return encoding.rows(encoding.decode(self.vertices, self.dtype, self.shape), 3)  # type: ignore[return-value]
+
+
+class HandModel(BaseModel):
+    """``GET /v1/hand``: the served hand's mesh topology, once (the same for every grasp).
+
+    The faces index the vertices of ``Grasp.mesh``; ``parts[v]`` is the hand part of vertex ``v``
+    (``part_names[parts[v]]``, the paper's 16 parts); ``joint_names`` name the rows of
+    ``Grasp.joints``.
+    """
+
+    model: str = Field(..., description="the hand model's name, as in HandParams.model")
+    num_vertices: int
+    num_faces: int
+    faces: str = Field(..., description="base64 of little-endian int32 (F, 3), row-major")
+    faces_shape: list[int] = Field(..., min_length=2, max_length=2, description="[F, 3]")
+    faces_dtype: Literal["int32"] = "int32"
+    parts: str = Field(..., description="base64 of uint8 (V,): the part id of each vertex")
+    parts_dtype: Literal["uint8"] = "uint8"
+    part_names: list[str] = Field(..., description="(16,) name of each part id, palm first")
+    joint_names: list[str] = Field(..., description="(21,) the rows of Grasp.joints")
+    tip_vertex_ids: list[int] = Field(..., description="(5,) fingertip vertices, thumb..pinky")
+    num_betas: int
+    units: Literal["m"] = "m"
+
+    def decode_faces(self) -> list[tuple[int, int, int]]:
+        return encoding.rows(encoding.decode(self.faces, self.faces_dtype, self.faces_shape), 3)  # type: ignore[return-value]
+
+    def decode_parts(self) -> list[int]:
+        return list(encoding.decode(self.parts, self.parts_dtype, [self.num_vertices]))
+
+
+HandSource = HandModel | Callable[[], HandModel]
+
+HAND_COLOUR = (224, 172, 140)
+OBJECT_COLOUR = (150, 160, 175)
+
+
 class Grasp(BaseModel):
     hand: HandParams
     joints: list[list[float]] = Field(..., description="(21, 3) joints then tips, metres")
@@ -201,7 +264,72 @@ class Grasp(BaseModel):
     energies: dict[str, float] = Field(default_factory=dict, description="final loss terms")
     maps: ContactMaps | None = None
     stability: StabilityScores | None = None
+    mesh: GraspMesh | None = Field(None, description="posed hand vertices (params.return_mesh)")
     timings: dict[str, float] = Field(default_factory=dict, description="seconds")
+    # set by GenerateResponse (the object's scale) and by the SDK (where to get GET /v1/hand)
+    _hand_source: HandSource | None = PrivateAttr(default=None)
+    _object_scale: float = PrivateAttr(default=1.0)
+
+    def use_hand(self, hand: HandSource) -> None:
+        """Where ``hand_mesh`` gets the faces: a ``HandModel`` or a function returning one."""
+        self._hand_source = hand
+
+    def hand_mesh(
+        self, hand: HandModel | None = None
+    ) -> tuple[list[tuple[float, float, float]], list[tuple[int, int, int]]]:
+        """(vertices (V, 3) metres in the caller's frame, faces (F, 3)) of the posed hand.
+
+        Needs the grasp asked with ``return_mesh=True`` and the hand's faces: ``hand`` (e.g.
+        ``Client.hand()``), else the source set by ``use_hand`` (the SDK's clients set it to their
+        cached ``GET /v1/hand``)."""
+        if self.mesh is None:
+            raise ValueError("this grasp has no mesh: ask for it with return_mesh=True")
+        model = self._hand(hand)
+        verts = self.mesh.decode()
+        if len(verts) != model.num_vertices or model.model != self.hand.model:
+            raise ValueError(
+                f"the hand {model.model!r} ({model.num_vertices} vertices) is not this grasp's "
+                f"{self.hand.model!r} ({len(verts)} vertices)"
+            )
+        return verts, model.decode_faces()
+
+    def _hand(self, hand: HandModel | None) -> HandModel:
+        src = hand if hand is not None else self._hand_source
+        if src is None:
+            raise ValueError(
+                "no hand faces: pass hand=Client.hand() (GET /v1/hand) or call use_hand first"
+            )
+        return src if isinstance(src, HandModel) else src()
+
+    def save_ply(
+        self,
+        path: str | os.PathLike[str],
+        object: Any = None,
+        *,
+        hand: HandModel | None = None,
+        object_format: str | None = None,
+        object_scale: float | None = None,
+    ) -> Path:
+        """Write the posed hand (and ``object``, when given) as one binary PLY, in metres in the
+        caller's frame, so the hand sits where it grasps the object.
+
+        Args:
+            path: the ``.ply`` to write.
+            object: the mesh that was posted: a path (STL, OBJ, OFF, PLY), bytes with
+                ``object_format``, a ``(vertices, faces)`` pair or a ``trimesh.Trimesh``, in the
+                file's own units.
+            hand: the hand's faces (see ``hand_mesh``).
+            object_scale: file units -> metres; default the answer's ``object.scale_applied``
+                (0.001 for a millimetre mesh).
+        Returns the path. Hand vertices come first (skin colour), then the object's (grey).
+        """
+        verts, faces = self.hand_mesh(hand)
+        parts: list[Any] = [(verts, faces, HAND_COLOUR)]
+        if object is not None:
+            ov, of = meshfiles.read_mesh(object, object_format)
+            s = self._object_scale if object_scale is None else float(object_scale)
+            parts.append(([(x * s, y * s, z * s) for x, y, z in ov], of, OBJECT_COLOUR))
+        return meshfiles.write_ply(path, parts)
 
 
 class GenerateResponse(BaseModel):
@@ -209,7 +337,17 @@ class GenerateResponse(BaseModel):
     gravity: list[float] = Field(..., description="(3,) unit gravity in the caller's frame")
     object: ObjectInfo
     grasps: list[Grasp]
+    hand_model: str | None = Field(None, description="the hand model of every grasp")
     timings: dict[str, float] = Field(default_factory=dict, description="seconds")
+
+    def model_post_init(self, __context: Any) -> None:
+        for g in self.grasps:
+            g._object_scale = float(self.object.scale_applied)
+
+    def use_hand(self, hand: HandSource) -> None:
+        """``Grasp.use_hand`` on every grasp."""
+        for g in self.grasps:
+            g.use_hand(hand)
 
 
 class StabilityResponse(BaseModel):
@@ -291,3 +429,4 @@ class Readiness(BaseModel):
     methods: dict[str, str] = Field(..., description="method -> 'loaded' or why it is unavailable")
     queue: str
     checks: dict[str, bool]
+    hand: str | None = Field(None, description="the served hand model (GET /v1/hand)")

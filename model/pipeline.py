@@ -87,10 +87,11 @@ class CanonicalGrasps:
 @dataclass
 class GraspResult:
     """One grasp in the caller's frame (metres). Shapes: joints (21, 3); keypoints (K,), (K, 3);
-    maps (N, 3) points and (N,) values."""
+    maps (N, 3) points and (N,) values; vertices (V, 3) the posed hand (``return_mesh``)."""
 
     hand: HandPose
     joints: np.ndarray
+    vertices: np.ndarray | None = None
     keypoint_parts: np.ndarray | None = None
     keypoint_points: np.ndarray | None = None
     keypoint_forces: np.ndarray | None = None
@@ -205,13 +206,30 @@ _LAYER: Any = None
 
 
 def hand_layer() -> Any:
-    """The default hand layer, built once per process."""
+    """The hand layer every method uses: the default open hand (built once per process), or the
+    one given to ``set_hand_layer``."""
     global _LAYER
     if _LAYER is None:
         from forcegrasp.model.hand import HandLayer
 
         _LAYER = HandLayer.default()
     return _LAYER
+
+
+def set_hand_layer(layer: Any) -> None:
+    """Use ``layer`` (e.g. ``HandLayer.from_mano(path)``; None: the default hand) for every later
+    generation, score and label in this process. Call it before ``load_methods``."""
+    global _LAYER
+    _LAYER = layer
+
+
+def use_hand(mano_path: Any = None) -> str:
+    """Serve the MANO file at ``mano_path`` (``HandLayer.from_mano``, MANO's full 45-d pose, flat
+    hand mean), or the default open hand when None. Returns the hand model's name."""
+    from forcegrasp.model.hand import HandLayer
+
+    set_hand_layer(HandLayer.from_mano(mano_path) if mano_path is not None else None)
+    return str(hand_layer().name)
 
 
 class PhysicsMethod:
@@ -444,6 +462,7 @@ def generate(
     return_maps: bool = False,
     score: bool = False,
     progress: Progress | None = None,
+    return_mesh: bool = False,
 ) -> GenerationResult:
     """``n`` grasps of ``obj`` by the registered ``method``, in the caller's frame.
 
@@ -455,6 +474,7 @@ def generate(
         method: a registered method name (``method_names()``).
         return_maps: include the per-point maps (when the method produces them).
         score: run ``score_hands`` on every grasp.
+        return_mesh: fill each grasp's ``vertices`` (V, 3), caller's frame, metres.
         progress: called with a fraction in [0, 1].
     """
     if n < 1:
@@ -467,9 +487,10 @@ def generate(
     layer = hand_layer()
     hands = _transform_hand(layer, canon.hand, np.asarray(obj.to_input))
     joints = _points_to_caller(obj, _np(canon.hand.joints).astype(np.float64))
+    verts = _points_to_caller(obj, _np(canon.hand.vertices)) if return_mesh else None
     grasps: list[GraspResult] = []
     for i, h in enumerate(hands):
-        gr = GraspResult(hand=h, joints=joints[i])
+        gr = GraspResult(hand=h, joints=joints[i], vertices=None if verts is None else verts[i])
         if canon.keypoint_points is not None:
             gr.keypoint_points = _points_to_caller(obj, canon.keypoint_points[i])
             gr.keypoint_parts = (

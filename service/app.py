@@ -34,7 +34,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from forcegrasp import __version__, api
-from forcegrasp.service import operations
+from forcegrasp.service import hand_routes, operations
 from forcegrasp.service.errors import ApiError, describe_validation, validation_details
 from forcegrasp.service.jobs import JobRecord, new_job_id
 from forcegrasp.service.queue import Queue
@@ -177,6 +177,7 @@ class ServiceState:
         self.models_loaded = threading.Event()
         self.limiter = anyio.CapacityLimiter(settings.sync_concurrency)
         self.in_flight = 0
+        self.hand: str | None = None
         self.reaper: Any = None
 
     def load_models(self) -> None:
@@ -186,6 +187,7 @@ class ServiceState:
             from forcegrasp.model import pipeline
 
             torch.set_num_threads(self.settings.torch_threads)
+            self.hand = pipeline.use_hand(self.settings.mano_path)
             self.methods = pipeline.load_methods(list(self.settings.methods))
             self.capabilities = pipeline.capabilities()
         except Exception as e:  # the import of the model itself failed
@@ -515,6 +517,7 @@ def create_app(settings: Settings | None = None, *, background: bool = True) -> 
             ready=queue_ok and methods_ok,
             methods=dict(state.methods),
             queue=settings.backend,
+            hand=state.hand,
             checks={
                 "queue": queue_ok,
                 "models_loaded": loaded,
@@ -590,6 +593,8 @@ def create_app(settings: Settings | None = None, *, background: bool = True) -> 
         )
         state.capable("labels")
         return await _queue_mesh_job(state, request, "labels", data, fmt, name, params)
+
+    app.include_router(hand_routes.router)
 
     # ---- jobs
     @app.get(

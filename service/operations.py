@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from forcegrasp import api
+from forcegrasp import api, encoding
 from forcegrasp.service.errors import ApiError, mesh_error
 
 log = logging.getLogger("forcegrasp.service")
@@ -100,6 +100,43 @@ def hand_to_api(h: Any) -> api.HandParams:
     )
 
 
+def mesh_to_api(vertices: Any) -> api.GraspMesh:
+    """(V, 3) metres -> the wire's base64 little-endian float32 (``forcegrasp.encoding``)."""
+    v = np.ascontiguousarray(vertices, dtype="<f4")
+    return api.GraspMesh(vertices=encoding.encode(v.tobytes(), "float32"), shape=list(v.shape))
+
+
+_HAND_MODELS: dict[int, api.HandModel] = {}
+
+
+def hand_model() -> api.HandModel:
+    """``GET /v1/hand``: the served hand layer's faces, parts and names (built once per layer)."""
+    from forcegrasp.model import pipeline
+    from forcegrasp.model.hand import KEYPOINT_NAMES, PART_NAMES
+
+    layer = pipeline.hand_layer()
+    cached = _HAND_MODELS.get(id(layer))
+    if cached is not None:
+        return cached
+    faces = np.ascontiguousarray(layer.faces.cpu().numpy(), dtype="<i4")
+    parts = np.ascontiguousarray(layer.parts.cpu().numpy(), dtype=np.uint8)
+    out = api.HandModel(
+        model=layer.name,
+        num_vertices=int(layer.num_vertices),
+        num_faces=int(faces.shape[0]),
+        faces=encoding.encode(faces.tobytes(), "int32"),
+        faces_shape=list(faces.shape),
+        parts=encoding.encode(parts.tobytes(), "uint8"),
+        part_names=list(PART_NAMES),
+        joint_names=list(KEYPOINT_NAMES),
+        tip_vertex_ids=[int(i) for i in layer.tip_vertex_ids.tolist()],
+        num_betas=int(layer.num_betas),
+    )
+    _HAND_MODELS.clear()
+    _HAND_MODELS[id(layer)] = out
+    return out
+
+
 def grasp_to_api(g: Any) -> api.Grasp:
     kp = None
     if g.keypoint_points is not None:
@@ -127,6 +164,7 @@ def grasp_to_api(g: Any) -> api.Grasp:
         energies={k: float(v) for k, v in g.energies.items() if math.isfinite(float(v))},
         maps=maps,
         stability=scores_to_api(g.scores) if g.scores is not None else None,
+        mesh=mesh_to_api(g.vertices) if g.vertices is not None else None,
         timings=dict(g.timings),
     )
 
@@ -154,6 +192,7 @@ def generate_response(obj: Any, res: Any) -> api.GenerateResponse:
         gravity=_lists(res.gravity),
         object=object_info(obj),
         grasps=[grasp_to_api(g) for g in res.grasps],
+        hand_model=res.grasps[0].hand.model if res.grasps else None,
         timings=dict(res.timings),
     )
 
@@ -171,6 +210,7 @@ def generate(obj: Any, params: api.GenerateParams, progress: Any = None) -> api.
             return_maps=params.return_maps,
             score=params.score,
             progress=progress,
+            return_mesh=params.return_mesh,
         )
     )
     return generate_response(obj, res)
