@@ -22,6 +22,8 @@ Every variable (defaults in brackets):
 - ``FORCEGRASP_WORKERS`` [1]: worker processes ``forcegrasp serve`` starts (0: none).
 - ``FORCEGRASP_METHODS`` [``all``]: comma-separated generation methods loaded at start (``all``:
   every registered one: ``physics``, ``heuristic-wrap``, ``palm-under``).
+- ``FORCEGRASP_MANO_PATH`` [unset]: a ``MANO_RIGHT.pkl`` (or smplx's ``.npz``) to serve grasps on
+  instead of the embedded open hand (``forcegrasp serve --mano``); the answers name it (``"mano"``).
 - ``FORCEGRASP_TORCH_THREADS`` [1]: torch intra-op threads per process.
 - ``FORCEGRASP_LOG_LEVEL`` [``info``].
 """
@@ -58,6 +60,7 @@ class Settings:
     job_ttl_s: float = 7 * 24 * 3600.0
     workers: int = 1
     methods: tuple[str, ...] = ("all",)
+    mano_path: Path | None = None
     torch_threads: int = 1
     log_level: str = "info"
     extra: dict[str, str] = field(default_factory=dict, compare=False)
@@ -66,6 +69,8 @@ class Settings:
         object.__setattr__(self, "data_dir", Path(self.data_dir).expanduser())
         object.__setattr__(self, "api_keys", tuple(self.api_keys))
         object.__setattr__(self, "methods", tuple(self.methods))
+        if self.mano_path is not None:
+            object.__setattr__(self, "mano_path", Path(self.mano_path).expanduser())
 
     @property
     def max_upload_bytes(self) -> int:
@@ -117,6 +122,8 @@ class Settings:
                 raise SettingsError(f"{PREFIX}{name.upper()} must be >= 0")
         if not self.methods:
             raise SettingsError(f"{PREFIX}METHODS names no method")
+        if self.mano_path is not None and not self.mano_path.is_file():
+            raise SettingsError(f"{PREFIX}MANO_PATH (serve --mano): no such file: {self.mano_path}")
 
     def describe(self) -> dict[str, object]:
         """The settings with secrets masked, for logs and ``forcegrasp serve --print-settings``."""
@@ -137,7 +144,7 @@ def _parse(name: str, raw: str, default: object) -> object:
     try:
         if name in ("api_keys", "methods"):
             return tuple(x.strip() for x in raw.split(",") if x.strip())
-        if name == "data_dir":
+        if name in ("data_dir", "mano_path"):
             return Path(raw).expanduser()
         if isinstance(default, bool):
             return raw.strip().lower() in ("1", "true", "yes", "on")

@@ -45,6 +45,7 @@ class WorkerRuntime:
         from forcegrasp.model import pipeline
 
         _configure_torch(self.settings.torch_threads)
+        pipeline.use_hand(self.settings.mano_path)
         self.methods = pipeline.load_methods(list(self.settings.methods))
         for name, state in self.methods.items():
             log.info("method %s: %s", name, state)

@@ -79,7 +79,13 @@ class Proc:
 class Server:
     """``forcegrasp serve`` on a free loopback port."""
 
-    def __init__(self, data_dir: Path, workers: int = 0, env: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        data_dir: Path,
+        workers: int = 0,
+        env: dict[str, str] | None = None,
+        args: list[str] | None = None,
+    ) -> None:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.data_dir = data_dir
@@ -95,6 +101,7 @@ class Server:
             str(self.port),
             "--workers",
             str(workers),
+            *(args or []),
         ]
         self.proc = Proc(cmd, self.env, data_dir / f"serve-{self.port}.log")
         self.wait_health()

@@ -1,5 +1,8 @@
 """``forcegrasp generate MESH --n 8 --gravity 0,0,-1 --seed 0 --out DIR``: stable grasps for a mesh.
 
+``--mano MANO_RIGHT.pkl`` (default ``$FORCEGRASP_MANO_PATH``) makes the grasps on a user's MANO hand
+instead of the embedded open hand; ``grasps.json`` names the hand model.
+
 Writes ``DIR/grasps.json`` (the same JSON as ``POST /v1/grasps`` answers: hands in the mesh file's
 frame, in metres) and ``DIR/grasp_000.ply`` ... (each posed hand with the object's axes, origin and
 units, so it overlays the input mesh in any viewer).
@@ -9,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -37,6 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto")
     parser.add_argument("--score", action="store_true", help="run the stability scores")
     parser.add_argument("--maps", action="store_true", help="include the per-point maps")
+    parser.add_argument(
+        "--mano",
+        type=Path,
+        default=os.environ.get("FORCEGRASP_MANO_PATH") or None,
+        metavar="MANO_RIGHT.pkl",
+        help="a MANO file to grasp with instead of the open hand (default $FORCEGRASP_MANO_PATH)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
 
 
@@ -74,6 +85,11 @@ def run(args: argparse.Namespace) -> int:
     from forcegrasp.service.errors import ApiError
 
     torch.set_num_threads(max(1, torch.get_num_threads()))
+    try:
+        hand_name = pipeline.use_hand(args.mano)
+    except (OSError, ValueError) as e:
+        print(f"forcegrasp generate: --mano: {e}", file=sys.stderr)
+        return 2
     fmt = args.mesh.suffix.lstrip(".").lower()
     try:
         obj = operations.load_mesh(
@@ -86,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         )
         print(
             f"{args.mesh.name}: {obj.units_detected} (scale {obj.scale_to_metres:g}), "
-            f"{len(obj.mesh.faces)} faces; {params.n} grasps by {params.method}...",
+            f"{len(obj.mesh.faces)} faces; {params.n} grasps by {params.method} on the "
+            f"{hand_name} hand...",
             file=sys.stderr,
         )
         res = pipeline.generate(

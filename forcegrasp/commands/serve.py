@@ -24,6 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data-dir", default=None, help="overrides FORCEGRASP_DATA_DIR")
     parser.add_argument("--redis-url", default=None, help="overrides FORCEGRASP_REDIS_URL")
     parser.add_argument(
+        "--mano",
+        default=None,
+        metavar="MANO_RIGHT.pkl",
+        help="serve grasps on this MANO file instead of the open hand (overrides "
+        "FORCEGRASP_MANO_PATH; the workers get it too)",
+    )
+    parser.add_argument(
         "--print-settings", action="store_true", help="print the effective settings and exit"
     )
     parser.add_argument(
@@ -57,7 +64,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         settings = Settings.from_env(
-            data_dir=args.data_dir, redis_url=args.redis_url, workers=args.workers
+            data_dir=args.data_dir,
+            redis_url=args.redis_url,
+            workers=args.workers,
+            mano_path=args.mano,
         )
     except SettingsError as e:
         print(f"forcegrasp serve: {e}", file=sys.stderr)
@@ -65,6 +75,14 @@ def run(args: argparse.Namespace) -> int:
     if args.print_settings:
         print(json.dumps(settings.describe(), indent=2))
         return 0
+    if settings.mano_path is not None:  # a bad file fails here, not in every worker
+        from forcegrasp.model.hand import io as hand_io
+
+        try:
+            hand_io.load_mano(settings.mano_path)
+        except (OSError, ValueError) as e:
+            print(f"forcegrasp serve: --mano / FORCEGRASP_MANO_PATH: {e}", file=sys.stderr)
+            return 2
     if args.check:
         return _check(settings)
 
@@ -77,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
     pool.start()
     print(
         f"forcegrasp: API on http://{args.host}:{args.port} ({settings.backend} queue, "
-        f"{settings.workers} local worker(s), data in {settings.data_dir})",
+        f"{settings.workers} local worker(s), data in {settings.data_dir}, hand "
+        f"{settings.mano_path or 'anny-open-right (embedded)'})",
         file=sys.stderr,
     )
     try:
@@ -101,12 +120,13 @@ def _check(settings: object) -> int:
     from forcegrasp.service.queue import Queue
 
     torch.set_num_threads(settings.torch_threads)  # type: ignore[attr-defined]
+    hand = pipeline.use_hand(settings.mano_path)  # type: ignore[attr-defined]
     methods = pipeline.load_methods(list(settings.methods))  # type: ignore[attr-defined]
     caps = pipeline.capabilities()
     q = Queue(settings)  # type: ignore[arg-type]
     queue_ok = q.ping()
     q.close()
-    report = {"methods": methods, "capabilities": caps, "queue": queue_ok}
+    report = {"hand": hand, "methods": methods, "capabilities": caps, "queue": queue_ok}
     print(json.dumps(report, indent=2))
     ok = queue_ok and all(v == "loaded" for v in methods.values()) and not any(caps.values())
     return 0 if ok else 1
