@@ -49,6 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a MANO file to grasp with instead of the open hand (default $FORCEGRASP_MANO_PATH)",
     )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--render", type=Path, default=None, metavar="PNG",
+                        help="also draw a contact sheet of the grasps to PNG")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -139,4 +141,12 @@ def run(args: argparse.Namespace) -> int:
         stable = sum(1 for g in body.grasps if g.stability and g.stability.stable)
         line += f"; {stable}/{len(body.grasps)} stable (< 2 cm)"
     print(line + f" in {res.timings['total_s']:.1f} s", file=sys.stderr)
+    if args.render is not None:
+        from forcegrasp.model.render.draw import contact_sheet
+        from forcegrasp.model.render.load import scenes_from_generation
+
+        doc = body.model_dump(mode="json")
+        scenes = scenes_from_generation(obj, res, doc, pipeline.hand_layer())
+        title = f"{params.method}: {len(scenes)} grasps of {args.mesh.name}"
+        print(f"wrote {contact_sheet(scenes, args.render, title=title)}", file=sys.stderr)
     return 0
