@@ -10,6 +10,7 @@ arrows for their forces, and a green arrow shows gravity.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -26,6 +27,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default=None,
                         help="the mesh's units (default: as the grasps file says)")  # fmt: skip
+    parser.add_argument(
+        "--mano",
+        type=Path,
+        default=os.environ.get("FORCEGRASP_MANO_PATH") or None,
+        metavar="MANO_RIGHT.pkl",
+        help="the MANO file the grasps were made on (default $FORCEGRASP_MANO_PATH; else the open hand)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,8 +48,17 @@ def run(args: argparse.Namespace) -> int:
     from forcegrasp.model.render.load import load_scenes, read_document
 
     t0 = time.perf_counter()
+    layer = None
+    if args.mano is not None:
+        from forcegrasp.model.hand import HandLayer
+
+        try:
+            layer = HandLayer.from_mano(args.mano)
+        except (OSError, ValueError) as e:
+            print(f"{prog}: --mano: {e}", file=sys.stderr)
+            return 2
     try:
-        scenes = load_scenes(args.grasps, args.object, units=args.units)
+        scenes = load_scenes(args.grasps, args.object, units=args.units, layer=layer)
     except (GraspFileError, MeshError) as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 1
