@@ -106,7 +106,7 @@ def mesh_to_api(vertices: Any) -> api.GraspMesh:
     return api.GraspMesh(vertices=encoding.encode(v.tobytes(), "float32"), shape=list(v.shape))
 
 
-_HAND_MODELS: dict[int, api.HandModel] = {}
+_HAND_MODEL: list[tuple[Any, api.HandModel]] = []  # (the layer it describes, its answer)
 
 
 def hand_model() -> api.HandModel:
@@ -115,9 +115,8 @@ def hand_model() -> api.HandModel:
     from forcegrasp.model.hand import KEYPOINT_NAMES, PART_NAMES
 
     layer = pipeline.hand_layer()
-    cached = _HAND_MODELS.get(id(layer))
-    if cached is not None:
-        return cached
+    if _HAND_MODEL and _HAND_MODEL[0][0] is layer:
+        return _HAND_MODEL[0][1]
     faces = np.ascontiguousarray(layer.faces.cpu().numpy(), dtype="<i4")
     parts = np.ascontiguousarray(layer.parts.cpu().numpy(), dtype=np.uint8)
     out = api.HandModel(
@@ -132,8 +131,7 @@ def hand_model() -> api.HandModel:
         tip_vertex_ids=[int(i) for i in layer.tip_vertex_ids.tolist()],
         num_betas=int(layer.num_betas),
     )
-    _HAND_MODELS.clear()
-    _HAND_MODELS[id(layer)] = out
+    _HAND_MODEL[:] = [(layer, out)]
     return out
 
 
