@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from forcegrasp.model.contact import ForceBins
+from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
 from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 from forcegrasp.model.objects.types import GraspObject

@@ -8,8 +8,8 @@ origin; ``obj.scale_to_metres`` converts the caller's units to metres). Methods 
 points with ``to_input``. Caller-frame hands (``/v1/stability``, ``/v1/labels``) come in through
 ``hands_to_canonical``, the inverse.
 
-Methods register by name (``register_method``); the learned generator joins later as another entry,
-with no change to the service or the SDK. ``load_methods`` loads each method's models once (the
+Methods register by name (``register_method``); the built-in ones (their adapters in
+``forcegrasp.model.methods``) register at import, ``force-aware`` when a generator checkpoint exists. ``load_methods`` loads each method's models once (the
 service calls it at start).
 """
 
@@ -20,16 +20,48 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import torch
 
 from forcegrasp.model.hand.batch import forward_stacked
 from forcegrasp.model.hand.types import HandOutput
+from forcegrasp.model.methods.base import (
+    CanonicalGrasps,
+    GraspMethod,
+    MethodUnavailable,
+    Progress,
+    hand_layer,
+    set_hand_layer,
+)
+from forcegrasp.model.methods.force_aware import ForceAwareMethod, checkpoint_exists
+from forcegrasp.model.methods.physics import PhysicsMethod
+from forcegrasp.model.methods.reference import REFERENCE_METHODS, ReferenceMethod
 from forcegrasp.model.objects.types import GraspObject
 
-Progress = Callable[[float], None]
+__all__ = [
+    "CanonicalGrasps",
+    "GenerationResult",
+    "GraspMethod",
+    "GraspResult",
+    "HandPose",
+    "MethodUnavailable",
+    "Scores",
+    "UnknownMethod",
+    "capabilities",
+    "generate",
+    "get_method",
+    "hand_layer",
+    "hands_to_canonical",
+    "label_hands",
+    "load_methods",
+    "method_names",
+    "register_method",
+    "score_hands",
+    "set_hand_layer",
+    "use_hand",
+]
 
 
 # ----------------------------------------------------------------------------- result dataclasses
@@ -59,29 +91,6 @@ class Scores:
     displacement_1s_cm: float | None = None
     distinction: bool | None = None
     errors: dict[str, str] = field(default_factory=dict)
-
-
-@dataclass
-class CanonicalGrasps:
-    """What a method returns for one object, canonical frame.
-
-    Attributes:
-        hand: batched hand of B grasps (canonical frame, metres).
-        keypoint_parts: per grasp (K,) part ids (K may differ between grasps).
-        keypoint_points: per grasp (K, 3) target points, metres.
-        keypoint_forces: per grasp (K,) normal force magnitudes, newtons.
-        contact, part, force: (B, N) maps over ``obj.points`` or None when the method has none.
-        energies: per grasp final loss terms.
-    """
-
-    hand: HandOutput
-    keypoint_parts: list[np.ndarray] | None = None
-    keypoint_points: list[np.ndarray] | None = None
-    keypoint_forces: list[np.ndarray] | None = None
-    contact: np.ndarray | None = None
-    part: np.ndarray | None = None
-    force: np.ndarray | None = None
-    energies: list[dict[str, float]] | None = None
 
 
 @dataclass
@@ -116,22 +125,6 @@ class GenerationResult:
 
 
 # ------------------------------------------------------------------------------------ the registry
-
-
-class GraspMethod(Protocol):
-    """A generation method. ``load`` is called once per process before use (idempotent)."""
-
-    name: str
-
-    def load(self) -> None: ...
-
-    def synthesize(
-        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
-    ) -> CanonicalGrasps: ...
-
-
-class MethodUnavailable(RuntimeError):
-    """A method's code or models are missing; ``str()`` says why."""
 
 
 class UnknownMethod(KeyError):
@@ -202,27 +195,6 @@ def capabilities() -> dict[str, str | None]:
     return out
 
 
-_LAYER: Any = None
-
-
-def hand_layer() -> Any:
-    """The hand layer every method uses: the default open hand (built once per process), or the
-    one given to ``set_hand_layer``."""
-    global _LAYER
-    if _LAYER is None:
-        from forcegrasp.model.hand import HandLayer
-
-        _LAYER = HandLayer.default()
-    return _LAYER
-
-
-def set_hand_layer(layer: Any) -> None:
-    """Use ``layer`` (e.g. ``HandLayer.from_mano(path)``; None: the default hand) for every later
-    generation, score and label in this process. Call it before ``load_methods``."""
-    global _LAYER
-    _LAYER = layer
-
-
 def use_hand(mano_path: Any = None) -> str:
     """Serve the MANO file at ``mano_path`` (``HandLayer.from_mano``, MANO's full 45-d pose, flat
     hand mean), or the default open hand when None. Returns the hand model's name."""
@@ -232,158 +204,30 @@ def use_hand(mano_path: Any = None) -> str:
     return str(hand_layer().name)
 
 
-class PhysicsMethod:
-    """The physics-only synthesizer of ``forcegrasp.model.optimize.synthesize`` (no learned model)."""
-
-    name = "physics"
-
-    def load(self) -> None:
-        try:
-            from forcegrasp.model.optimize import synthesize
-        except ImportError as e:
-            raise MethodUnavailable(f"forcegrasp.model.optimize.synthesize: {e}") from e
-        self._synthesize = synthesize
-        hand_layer()
-
-    def synthesize(
-        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
-    ) -> CanonicalGrasps:
-        out = self._synthesize(
-            obj, n, gravity=gravity, seed=seed, layer=hand_layer(), progress=False
-        )
-        if progress is not None:
-            progress(1.0)
-        return _canonical_from_synthesis(out)
-
-
-register_method("physics", PhysicsMethod)
-
-
-class ReferenceMethod:
-    """A hand-built reference grasp of the evaluation suite (``evaluate.reference_methods``):
-    ``palm-under`` (the open palm under the object) and ``heuristic-wrap`` (the palm under it with
-    the fingers closed around it): no optimisation, a floor to beat, and fast."""
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-
-    def load(self) -> None:
-        from forcegrasp.model.evaluate.benchmark import get_method as bench_method
-
-        self._fn: Any = bench_method(self.name)
-        hand_layer()
-
-    def synthesize(
-        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
-    ) -> CanonicalGrasps:
-        if float(gravity[2]) > -0.999:
-            raise ValueError(f"{self.name} places the palm against canonical gravity (-z) only")
-        hand = self._fn(obj, n, seed, layer=hand_layer())
-        if progress is not None:
-            progress(1.0)
-        return CanonicalGrasps(hand=hand)
+def _register_builtins() -> None:
+    register_method("physics", PhysicsMethod)
+    for name in REFERENCE_METHODS:
+        register_method(name, _reference(name))
+    _register_force_aware()
 
 
 def _reference(name: str) -> Callable[[], GraspMethod]:
     return lambda: ReferenceMethod(name)
 
 
-for _name in ("palm-under", "heuristic-wrap"):
-    register_method(_name, _reference(_name))
-
-
-class ForceAwareMethod:
-    """The paper's method: generator maps -> keypoints -> keypoint-guided optimiser
-    (``forcegrasp.model.force_aware``), with the checkpoint of ``force_aware.checkpoint_path()``."""
-
-    name = "force-aware"
-
-    def load(self) -> None:
-        from forcegrasp.model.force_aware import checkpoint_path
-        from forcegrasp.model.generator.train import load_checkpoint
-
-        path = checkpoint_path()
-        if not path.is_file():
-            raise MethodUnavailable(f"no generator checkpoint at {path}")
-        self._model, self._bins = load_checkpoint(path)
-        hand_layer()
-
-    def synthesize(
-        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
-    ) -> CanonicalGrasps:
-        from forcegrasp.model.force_aware import force_aware_grasps
-
-        maps, kps, res = force_aware_grasps(
-            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer()
-        )
-        if progress is not None:
-            progress(1.0)
-        return CanonicalGrasps(
-            hand=res.hand,
-            keypoint_parts=[np.asarray(k.parts) for k in kps],
-            keypoint_points=[np.asarray(k.targets) for k in kps],
-            keypoint_forces=[np.asarray(k.forces) for k in kps],
-            contact=maps.contact,
-            part=maps.part,
-            force=maps.force,
-            energies=[
-                {k: float(v[i]) for k, v in res.losses.items()}
-                | {"kp_energy": float(kps[i].energy)}
-                for i in range(n)
-            ],
-        )
-
-
 def _register_force_aware() -> None:
     """``force-aware`` is offered when a generator checkpoint exists (shipped or configured)."""
-    from forcegrasp.model.force_aware import checkpoint_path
-
-    if checkpoint_path().is_file():
+    if checkpoint_exists():
         register_method("force-aware", ForceAwareMethod)
 
 
-_register_force_aware()
-
-
-def _canonical_from_synthesis(out: Any) -> CanonicalGrasps:
-    """Adapt what ``optimize.synthesize`` returns to ``CanonicalGrasps``."""
-    hand = getattr(out, "hand", None)
-    if hand is None:
-        raise TypeError(f"synthesize returned {type(out).__name__} without a .hand HandOutput")
-    b = hand.batch_size
-
-    def per_grasp(name: str) -> list[np.ndarray] | None:
-        v = getattr(out, name, None)
-        if v is None:
-            return None
-        return [np.asarray(_np(v[i])) for i in range(b)]
-
-    energies = getattr(out, "energies", None) or getattr(out, "losses", None)
-    e_list: list[dict[str, float]] | None = None
-    if isinstance(energies, dict):
-        e_list = [{k: float(_np(v)[i]) for k, v in energies.items()} for i in range(b)]
-    elif isinstance(energies, list):
-        e_list = [{k: float(v) for k, v in d.items()} for d in energies]
-    return CanonicalGrasps(
-        hand=hand,
-        keypoint_parts=per_grasp("keypoint_parts"),
-        keypoint_points=per_grasp("keypoint_points"),
-        keypoint_forces=per_grasp("keypoint_forces"),
-        contact=_opt_np(getattr(out, "contact", None)),
-        part=_opt_np(getattr(out, "part", None)),
-        force=_opt_np(getattr(out, "force", None)),
-        energies=e_list,
-    )
+_register_builtins()
 
 
 def _np(x: Any) -> np.ndarray:
     if isinstance(x, torch.Tensor):
         return x.detach().cpu().numpy()
     return np.asarray(x)
-
-
-def _opt_np(x: Any) -> np.ndarray | None:
-    return None if x is None else _np(x)
 
 
 # ---------------------------------------------------------------------------------------- frames

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from forcegrasp.model.contact import ForceBins
+from forcegrasp.model.force_bins import ForceBins
 
 
 def test_split_points_follow_the_paper() -> None:

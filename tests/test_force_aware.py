@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from forcegrasp.model.contact import ForceBins
 from forcegrasp.model.force_aware import (
     NoContactPredicted,
     SampledMaps,
@@ -14,7 +13,9 @@ from forcegrasp.model.force_aware import (
     keypoints_for_maps,
     sample_maps,
 )
+from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.methods.force_aware import ForceAwareMethod
 from forcegrasp.model.objects import load_object
 from forcegrasp.model.objects.frame import rotation_to_down
 from forcegrasp.model.objects.primitives import make_shape
@@ -91,7 +92,7 @@ def test_missing_checkpoint_is_a_clear_unavailable(tmp_path, monkeypatch) -> Non
 
     monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(tmp_path / "absent.pt"))
     with pytest.raises(pipeline.MethodUnavailable, match="no generator checkpoint"):
-        pipeline.ForceAwareMethod().load()
+        ForceAwareMethod().load()
 
 
 def test_training_data_refuses_benchmark_and_unlisted_objects() -> None:

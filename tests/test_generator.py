@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from forcegrasp.model.contact import ForceBins
 from forcegrasp.model.data.samples import LabelledSample, load_samples, save_samples
+from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
 from forcegrasp.model.generator.pointnet2 import ball_query, farthest_point_sample
 from forcegrasp.model.generator.train import (

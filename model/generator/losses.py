@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from forcegrasp.model.contact import ForceBins
+from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.stability import stability_loss
 
 from .network import GeneratorOutput

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from forcegrasp.model.contact import ForceBins
 from forcegrasp.model.data.samples import LabelledSample
+from forcegrasp.model.force_bins import ForceBins
 
 from .losses import LossWeights, generator_loss, kl_weight
 from .network import ForceAwareGenerator, GeneratorConfig

@@ -1,0 +1,62 @@
+"""``force-aware``: the paper's method, generator maps -> keypoints -> keypoint-guided optimiser
+(``forcegrasp.model.force_aware``), adapted to ``GraspMethod``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from forcegrasp.model.methods.base import (
+    CanonicalGrasps,
+    MethodUnavailable,
+    Progress,
+    hand_layer,
+)
+from forcegrasp.model.objects.types import GraspObject
+
+
+class ForceAwareMethod:
+    """The paper's method with the checkpoint of ``force_aware.checkpoint_path()``."""
+
+    name = "force-aware"
+
+    def load(self) -> None:
+        from forcegrasp.model.force_aware import checkpoint_path
+        from forcegrasp.model.generator.train import load_checkpoint
+
+        path = checkpoint_path()
+        if not path.is_file():
+            raise MethodUnavailable(f"no generator checkpoint at {path}")
+        self._model, self._bins = load_checkpoint(path)
+        hand_layer()
+
+    def synthesize(
+        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
+    ) -> CanonicalGrasps:
+        from forcegrasp.model.force_aware import force_aware_grasps
+
+        maps, kps, res = force_aware_grasps(
+            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer()
+        )
+        if progress is not None:
+            progress(1.0)
+        return CanonicalGrasps(
+            hand=res.hand,
+            keypoint_parts=[np.asarray(k.parts) for k in kps],
+            keypoint_points=[np.asarray(k.targets) for k in kps],
+            keypoint_forces=[np.asarray(k.forces) for k in kps],
+            contact=maps.contact,
+            part=maps.part,
+            force=maps.force,
+            energies=[
+                {k: float(v[i]) for k, v in res.losses.items()}
+                | {"kp_energy": float(kps[i].energy)}
+                for i in range(n)
+            ],
+        )
+
+
+def checkpoint_exists() -> bool:
+    """Whether a generator checkpoint exists (shipped or configured)."""
+    from forcegrasp.model.force_aware import checkpoint_path
+
+    return checkpoint_path().is_file()
