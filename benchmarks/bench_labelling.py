@@ -48,7 +48,7 @@ def real_hand_scenes(quick: bool = False) -> list[tuple[str, Any, Any, tuple]]:
     if not quick:
         for n in ("014_lemon", "056_tennis_ball", "065-a_cups", "009_gelatin_box"):
             objects[n] = load_object(ycb_mesh_path(n))
-    return [(s.name, s.hand, s.obj, s.gravity) for s in standard_scenes(layer, objects)]
+    return [(s.name, s.hand, s.obj, s.gravity_mps2) for s in standard_scenes(layer, objects)]
 
 
 def main() -> None:
@@ -88,7 +88,7 @@ def main() -> None:
             times, cpu = [], []
             for _ in range(max(1, args.repeat)):
                 t0, c0 = time.perf_counter(), time.process_time()
-                lab = label_grasp(hand, obj, gravity=gravity, search=cfg)
+                lab = label_grasp(hand, obj, gravity_mps2=gravity, search=cfg)
                 times.append(time.perf_counter() - t0)
                 cpu.append(time.process_time() - c0)
             res[key] = (lab, statistics.median(times), statistics.median(cpu))

@@ -22,6 +22,7 @@ import torch
 
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
+from forcegrasp.model.gravity import gravity_from_direction
 from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 from forcegrasp.model.objects.types import GraspObject
 
@@ -72,8 +73,9 @@ class NoContactPredicted(RuntimeError):
     """The generator's maps for a grasp have no contact point, so no keypoint can be chosen."""
 
 
-def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity: np.ndarray) -> list[Any]:
-    """One keypoint selection per grasp of ``maps``; ``gravity (3,)`` m/s^2, canonical frame.
+def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.ndarray) -> list[Any]:
+    """One keypoint selection per grasp of ``maps``; ``gravity_mps2 (3,)`` the acceleration, m/s^2,
+    canonical frame.
 
     Raises ``NoContactPredicted`` when a grasp's maps give no keypoint (no point above the contact
     threshold), naming the largest contact likelihood the generator predicted."""
@@ -82,7 +84,12 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity: np.ndarray)
     kps = []
     for i in range(maps.contact.shape[0]):
         kp = select_keypoints(
-            obj.points, obj.normals, maps.contact[i], maps.part[i], maps.force[i], gravity=gravity
+            obj.points,
+            obj.normals,
+            maps.contact[i],
+            maps.part[i],
+            maps.force[i],
+            gravity_mps2=gravity_mps2,
         )
         if len(kp.parts) == 0:
             raise NoContactPredicted(
@@ -103,13 +110,13 @@ def force_aware_grasps(
     layer: Any = None,
     optim_config: Any = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
-    """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame)."""
+    """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
+    ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it)."""
     from forcegrasp.model.optimize import optimize_grasp
 
-    g = np.asarray(gravity, dtype=np.float64)
-    g = 9.81 * g / np.linalg.norm(g)
-    maps = sample_maps(model, bins, obj, n, g, seed)
-    kps = keypoints_for_maps(obj, maps, g)
+    g_mps2 = gravity_from_direction(gravity)
+    maps = sample_maps(model, bins, obj, n, g_mps2, seed)
+    kps = keypoints_for_maps(obj, maps, g_mps2)
     per_grasp = [(maps.contact[i], maps.part[i], maps.force[i]) for i in range(n)]
     res = optimize_grasp(
         obj, per_grasp, kps, layer=layer, batch_size=n, seed=seed, config=optim_config

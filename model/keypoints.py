@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from forcegrasp.model.contact import ContactMaps
+from forcegrasp.model.gravity import check_gravity_mps2
 from forcegrasp.model.stability import GRAVITY, default_inertia, stability_energy_many
 
 NUM_PARTS = 16
@@ -207,13 +208,14 @@ def select_keypoints(
     contact_threshold: float = CONTACT_THRESHOLD,
     offset_m: float = TARGET_OFFSET_M,
     com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
-    gravity: Sequence[float] | np.ndarray = GRAVITY,
+    gravity_mps2: Sequence[float] | np.ndarray = GRAVITY,
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: float | None = None,
     cluster_distance: float = CLUSTER_DISTANCE,
     normal_weight: float = CLUSTER_NORMAL_WEIGHT,
     tie_tol: float = 1e-9,
+    allow_weak_gravity: bool = False,
 ) -> KeypointSelection:
     """Choose the ``n_kp`` hand parts, contact centres and targets that best hold the object.
 
@@ -225,7 +227,8 @@ def select_keypoints(
         n_kp: number of keypoints (3 in the paper).
         contact_threshold: likelihood above which a sample is a contact point.
         offset_m: target offset along the normal (the paper's r = 5 mm).
-        com, gravity, mu, mass: the physics of ``stability_energy`` (metres, m/s^2, -, kg).
+        com, gravity_mps2, mu, mass: the physics of ``stability_energy`` (metres, m/s^2, -, kg);
+            ``gravity_mps2`` is an acceleration (under 2 m/s^2 only with ``allow_weak_gravity``).
         inertia: kg m^2; None: ``0.4 mass max |x_i - com|^2`` over all N samples.
         cluster_distance, normal_weight: the clustering's cut and normal term.
         tie_tol: energies within this of the least count as ties.
@@ -236,7 +239,8 @@ def select_keypoints(
         raise ValueError(f"n_kp must be >= 1, got {n_kp}")
     x, n, c, p, f = _check_maps(points, normals, contact, part, force)
     com_ = np.asarray(com, dtype=np.float64).reshape(3)
-    g = np.asarray(gravity, dtype=np.float64).reshape(3)
+    check_gravity_mps2(gravity_mps2, allow_weak=allow_weak_gravity)
+    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
     if inertia is None:
         inertia_ = float(default_inertia(x, com_, mass)) if len(x) else 0.0
         inertia_ = inertia_ if inertia_ > 0 else 1.0
@@ -245,7 +249,13 @@ def select_keypoints(
 
     def energies_of(problems: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
         res = stability_energy_many(
-            problems, com=com_, gravity=g, mu=mu, mass=mass, inertia=inertia_
+            problems,
+            com=com_,
+            gravity_mps2=g,
+            mu=mu,
+            mass=mass,
+            inertia=inertia_,
+            allow_weak_gravity=True,
         )
         return res.energy
 

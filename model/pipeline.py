@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from forcegrasp.model.gravity import STANDARD_GRAVITY_MPS2
 from forcegrasp.model.hand.batch import forward_stacked
 from forcegrasp.model.hand.types import HandOutput
 from forcegrasp.model.methods.base import (
@@ -446,14 +447,14 @@ def label_hands(
     """Force labels (``labelling.label_grasp``) of each hand of the batch, in the caller's frame."""
     from forcegrasp.model.labelling import label_grasp
 
-    g = canonical_gravity(obj, gravity) * 9.81
+    g_mps2 = canonical_gravity(obj, gravity) * STANDARD_GRAVITY_MPS2
     layer = hand_layer()
     r = np.asarray(obj.to_input, dtype=np.float64)[:3, :3]
     out: list[LabelOut] = []
     b = hand.batch_size
     for i in range(b):
         one = _slice_hand(hand, i)
-        lab = label_grasp(one, obj, gravity=(float(g[0]), float(g[1]), float(g[2])), layer=layer)
+        lab = label_grasp(one, obj, gravity_mps2=g_mps2, layer=layer)
         contacts = [
             ContactOut(
                 point=_points_to_caller(obj, np.asarray(c.point)),

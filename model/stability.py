@@ -41,8 +41,10 @@ from typing import Literal
 import numpy as np
 import torch
 
-GRAVITY = (0.0, 0.0, -9.81)
-"""Default gravitational acceleration, m/s^2 (canonical object frame: gravity along -z)."""
+from forcegrasp.model.gravity import STANDARD_GRAVITY_MPS2, check_gravity_mps2
+
+GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY_MPS2)
+"""Default ``gravity_mps2``: the acceleration, m/s^2 (canonical object frame: gravity along -z)."""
 
 
 @dataclass(frozen=True)
@@ -211,7 +213,7 @@ def wrench_system(
     normals: np.ndarray,
     forces: np.ndarray,
     com: np.ndarray,
-    gravity: np.ndarray,
+    gravity_mps2: np.ndarray,
     mu: float,
     mass: float,
     inertia: np.ndarray,
@@ -224,7 +226,7 @@ def wrench_system(
 
     Args:
         points: (..., N, 3) metres; normals: (..., N, 3) unit outward; forces: (..., N) newtons.
-        com: (..., 3) metres; gravity: (..., 3) m/s^2; mu: friction coefficient; mass: kg;
+        com: (..., 3) metres; gravity_mps2: (..., 3) m/s^2; mu: friction coefficient; mass: kg;
         inertia: (...,) kg m^2 (a zero inertia is only allowed when every lever arm is zero).
     Returns:
         A: (..., 6, 2N), c: (..., 6). Rows 0-2 are m/s^2, rows 3-5 rad/s^2.
@@ -233,7 +235,7 @@ def wrench_system(
     n = np.asarray(normals, dtype=np.float64)
     f = np.asarray(forces, dtype=np.float64)
     com_ = np.asarray(com, dtype=np.float64)
-    g = np.asarray(gravity, dtype=np.float64)
+    g = np.asarray(gravity_mps2, dtype=np.float64)
     inertia_ = np.asarray(inertia, dtype=np.float64)
     lever = p - com_[..., None, :]
     # A zero inertia only happens when all points sit on the CoM: then every torque is zero too.
@@ -304,12 +306,13 @@ def stability_energy(
     normals: np.ndarray,
     forces: np.ndarray,
     com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
-    gravity: Sequence[float] | np.ndarray = GRAVITY,
+    gravity_mps2: Sequence[float] | np.ndarray = GRAVITY,
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: float | None = None,
     solver: Literal["osqp", "batched"] = "osqp",
     eps: float = 1e-10,
+    allow_weak_gravity: bool = False,
 ) -> StabilityResult:
     """The paper's stability energy of one contact set, solved exactly.
 
@@ -318,12 +321,14 @@ def stability_energy(
         normals: (N, 3) unit outward object normals (normalised here); the hand pushes along -n.
         forces: (N,) normal force magnitudes, newtons, >= 0.
         com: (3,) centre of mass, metres.
-        gravity: (3,) gravitational acceleration, m/s^2.
+        gravity_mps2: (3,) gravitational acceleration, m/s^2 (not a unit direction: a magnitude
+            under 2 m/s^2 raises ``WeakGravityError`` unless ``allow_weak_gravity``).
         mu: friction coefficient (the paper: 1).
         mass: object mass, kg (the protocol: 1).
         inertia: moment of inertia, kg m^2; None: ``0.4 mass max_i |p_i - com|^2``.
         solver: ``"osqp"`` (exact, default) or ``"batched"`` (the interior-point solver).
         eps: OSQP's absolute and relative tolerance (before polishing).
+        allow_weak_gravity: accept a ``gravity_mps2`` under 2 m/s^2.
     Returns:
         ``StabilityResult``. With no contact (N = 0, or all forces 0) ``E = |g|^2``.
     """
@@ -333,12 +338,13 @@ def stability_energy(
     if mu < 0:
         raise ValueError(f"mu must be >= 0, got {mu}")
     com_ = np.asarray(com, dtype=np.float64).reshape(3)
-    g = np.asarray(gravity, dtype=np.float64).reshape(3)
+    check_gravity_mps2(gravity_mps2, allow_weak=allow_weak_gravity)
+    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
     n = _normalise_normals(n, f)
     if solver == "batched":
         return stability_energy_batch(
-            p[None], n[None], f[None], com=com_, gravity=g, mu=mu, mass=mass,
-            inertia=None if inertia is None else np.array([inertia]),
+            p[None], n[None], f[None], com=com_, gravity_mps2=g, mu=mu, mass=mass,
+            inertia=None if inertia is None else np.array([inertia]), allow_weak_gravity=True,
         ).item(0)  # fmt: skip
     if solver != "osqp":
         raise ValueError(f"solver must be 'osqp' or 'batched', got {solver!r}")
@@ -598,19 +604,20 @@ def stability_energy_batch(
     forces: np.ndarray,
     mask: np.ndarray | None = None,
     com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
-    gravity: Sequence[float] | np.ndarray = GRAVITY,
+    gravity_mps2: Sequence[float] | np.ndarray = GRAVITY,
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: float | np.ndarray | None = None,
     tol: float = 1e-10,
     max_iter: int = 60,
+    allow_weak_gravity: bool = False,
 ) -> BatchStabilityResult:
     """The stability energy of B contact sets at once (vectorised interior-point method).
 
     Args:
         points: (B, N, 3) metres, padded; normals: (B, N, 3) unit outward; forces: (B, N) newtons.
         mask: (B, N) bool, real contacts (None: all). Padded entries are ignored.
-        com: (3,) or (B, 3) metres. gravity: (3,) or (B, 3) m/s^2.
+        com: (3,) or (B, 3) metres. gravity_mps2: (3,) or (B, 3) m/s^2 (see ``stability_energy``).
         mu, mass: as in ``stability_energy``.
         inertia: scalar or (B,) kg m^2; None: the ball approximation over each problem's real points.
         tol: stop when the dual certificate bounds ``E - E*`` by ``tol (1 + E)``.
@@ -630,7 +637,8 @@ def stability_energy_batch(
     f = np.where(m_, f, 0.0)
     n = _normalise_normals(np.where(m_[..., None], n, 0.0), f)
     com_ = np.broadcast_to(np.asarray(com, dtype=np.float64), (bsz, 3))
-    g = np.broadcast_to(np.asarray(gravity, dtype=np.float64), (bsz, 3))
+    check_gravity_mps2(gravity_mps2, allow_weak=allow_weak_gravity)
+    g = np.broadcast_to(np.asarray(gravity_mps2, dtype=np.float64), (bsz, 3))
     if inertia is None:
         inertia_ = default_inertia(p, com_, mass, m_)
     else:
@@ -666,10 +674,11 @@ def stability_energy_batch(
 def stability_energy_many(
     problems: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
     com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
-    gravity: Sequence[float] | np.ndarray = GRAVITY,
+    gravity_mps2: Sequence[float] | np.ndarray = GRAVITY,
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: float | np.ndarray | None = None,
+    allow_weak_gravity: bool = False,
 ) -> BatchStabilityResult:
     """``stability_energy_batch`` over a list of ``(points (N_k, 3), normals (N_k, 3), forces (N_k,))``
     of different sizes. Problems are grouped by size (powers of two) so that padding stays small;
@@ -682,7 +691,8 @@ def stability_energy_many(
         parts = {int(gk): np.nonzero(groups == gk)[0] for gk in np.unique(groups)}
         res = {
             gk: stability_energy_many(
-                [problems[int(i)] for i in ids], com=com, gravity=gravity, mu=mu, mass=mass,
+                [problems[int(i)] for i in ids], com=com, gravity_mps2=gravity_mps2, mu=mu, mass=mass,
+                allow_weak_gravity=allow_weak_gravity,
                 inertia=None if inertia is None or np.ndim(inertia) == 0
                 else np.asarray(inertia)[ids],
             )
@@ -714,7 +724,16 @@ def stability_energy_many(
         m = len(fk)
         p[k, :m], n[k, :m], f[k, :m], mask[k, :m] = pk, nk, fk, True
     return stability_energy_batch(
-        p, n, f, mask, com=com, gravity=gravity, mu=mu, mass=mass, inertia=inertia
+        p,
+        n,
+        f,
+        mask,
+        com=com,
+        gravity_mps2=gravity_mps2,
+        mu=mu,
+        mass=mass,
+        inertia=inertia,
+        allow_weak_gravity=allow_weak_gravity,
     )
 
 
@@ -748,12 +767,13 @@ def stability_loss(
     normals: torch.Tensor,
     forces: torch.Tensor,
     com: torch.Tensor | Sequence[float] = (0.0, 0.0, 0.0),
-    gravity: torch.Tensor | Sequence[float] = GRAVITY,
+    gravity_mps2: torch.Tensor | Sequence[float] = GRAVITY,
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: torch.Tensor | float | None = None,
     mask: torch.Tensor | None = None,
     form: Literal["paper", "log"] = "paper",
+    allow_weak_gravity: bool = False,
 ) -> torch.Tensor:
     """The paper's differentiable stability loss (eq. ``stability_loss``), batched.
 
@@ -772,7 +792,7 @@ def stability_loss(
 
     Args:
         points: (B, N, 3) metres. normals: (B, N, 3) unit outward. forces: (B, N) newtons (>= 0).
-        com: (3,) or (B, 3) metres. gravity: (3,) or (B, 3) m/s^2.
+        com: (3,) or (B, 3) metres. gravity_mps2: (3,) or (B, 3) m/s^2 (see ``stability_energy``).
         mu, mass: friction coefficient, kg.
         inertia: scalar or (B,) kg m^2; None: ``0.4 mass max_i |p_i - com|^2`` over unmasked points
             (not differentiated).
@@ -790,7 +810,8 @@ def stability_loss(
     dt, dev = points.dtype, points.device
     bsz = points.shape[0]
     com_t = torch.as_tensor(com, dtype=dt, device=dev).expand(bsz, 3)
-    g = torch.as_tensor(gravity, dtype=dt, device=dev).expand(bsz, 3)
+    check_gravity_mps2(gravity_mps2, allow_weak=allow_weak_gravity)
+    g = torch.as_tensor(gravity_mps2, dtype=dt, device=dev).expand(bsz, 3)
     f = forces if mask is None else forces * mask.to(dt)
     n = normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     lever = points - com_t[:, None, :]

@@ -166,11 +166,11 @@ def test_object_in_several_convex_pieces_keeps_1kg() -> None:
 
 def test_gravity_is_taken_as_given() -> None:
     sc = crafted.palm_under_box()
-    up = label_grasp(sc.hand, sc.obj, gravity=(0.0, 0.0, 9.81), search=QUICK)
+    up = label_grasp(sc.hand, sc.obj, gravity_mps2=(0.0, 0.0, 9.81), search=QUICK)
     assert not up.stable  # the box falls away from the palm, upwards
     # Sideways gravity along +x against the vertical palm of side_palm_box: held by the palm.
     side = crafted.side_palm_box()
-    held = label_grasp(side.hand, side.obj, gravity=(9.81, 0.0, 0.0), search=QUICK)
+    held = label_grasp(side.hand, side.obj, gravity_mps2=(9.81, 0.0, 0.0), search=QUICK)
     assert held.stable
     assert held.total_normal_force == pytest.approx(MG, rel=0.10)
 
@@ -265,7 +265,7 @@ def test_bad_inputs_raise_clear_errors() -> None:
     with pytest.raises(ValueError, match="NaN"):
         label_grasp(bad, sc.obj, search=QUICK)
     with pytest.raises(ValueError, match="gravity"):
-        label_grasp(sc.hand, sc.obj, gravity=(0.0, -9.81), search=QUICK)  # type: ignore[arg-type]
+        label_grasp(sc.hand, sc.obj, gravity_mps2=(0.0, -9.81), search=QUICK)  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="HandMesh"):
         label_grasp("a hand", sc.obj, search=QUICK)
     v = torch.zeros(2, 8, 3)

@@ -51,14 +51,14 @@ def test_sphere_rests_on_the_open_upturned_palm(layer: HandLayer, sphere) -> Non
 def test_closed_hand_holds_a_box_against_sideways_gravity(layer: HandLayer) -> None:
     box = load_object(trimesh.creation.box(extents=(0.05, 0.05, 0.05)))
     g = (MG, 0.0, 0.0)
-    closed = hand_scene(layer, box, "box/closed-sideways", closed=True, gravity=g)
-    lab = label_grasp(closed.hand, box, gravity=g, search=QUICK)
+    closed = hand_scene(layer, box, "box/closed-sideways", closed=True, gravity_mps2=g)
+    lab = label_grasp(closed.hand, box, gravity_mps2=g, search=QUICK)
     assert lab.stable
     np.testing.assert_allclose(lab.total_force, [-MG, 0.0, 0.0], atol=0.1 * MG)
     assert len({c.part for c in lab.contacts}) >= 3  # palm and fingers
     # The open hand does not hold it: the box slides off the palm.
-    opened = hand_scene(layer, box, "box/open-sideways", closed=False, gravity=g)
-    assert not label_grasp(opened.hand, box, gravity=g, search=QUICK).stable
+    opened = hand_scene(layer, box, "box/open-sideways", closed=False, gravity_mps2=g)
+    assert not label_grasp(opened.hand, box, gravity_mps2=g, search=QUICK).stable
 
 
 def test_mano_parameters_give_the_same_label_as_the_posed_mesh(layer: HandLayer, sphere) -> None:

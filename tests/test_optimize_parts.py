@@ -124,7 +124,9 @@ def test_force_closure_energy_invariant_to_rotating_scene_and_gravity():
     kw = dict(max_force_n=3.0, inertia=0.4 * 0.05**2)
     e0 = force_closure_qp(p, n, **kw).energy
     rot = _random_rotations(1, 9)[0].numpy()
-    e1 = force_closure_qp(p @ rot.T, n @ rot.T, gravity=rot @ np.array([0, 0, -G]), **kw).energy
+    e1 = force_closure_qp(
+        p @ rot.T, n @ rot.T, gravity_mps2=rot @ np.array([0, 0, -G]), **kw
+    ).energy
     assert e1 == pytest.approx(e0, rel=1e-4, abs=1e-6)
 
 

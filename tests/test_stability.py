@@ -99,7 +99,7 @@ def test_no_contacts_gives_gravity_squared() -> None:
     assert z.energy == pytest.approx(G**2)
     g = np.array([1.0, -2.0, 3.0])
     assert stability_energy(
-        np.zeros((0, 3)), np.zeros((0, 3)), [], gravity=g
+        np.zeros((0, 3)), np.zeros((0, 3)), [], gravity_mps2=g
     ).energy == pytest.approx(g @ g)
     b = stability_energy_batch(np.zeros((2, 0, 3)), np.zeros((2, 0, 3)), np.zeros((2, 0)))
     np.testing.assert_allclose(b.energy, G**2)
@@ -153,8 +153,8 @@ def test_energy_is_invariant_to_rotating_the_scene_with_gravity() -> None:
     for _ in range(10):
         p, n, f = _random_problem(rng, int(rng.integers(2, 8)))
         rot = _rotation(rng)
-        e0 = stability_energy(p, n, f, gravity=g).energy
-        e1 = stability_energy(p @ rot.T, n @ rot.T, f, gravity=rot @ g).energy
+        e0 = stability_energy(p, n, f, gravity_mps2=g).energy
+        e1 = stability_energy(p @ rot.T, n @ rot.T, f, gravity_mps2=rot @ g).energy
         assert e1 == pytest.approx(e0, rel=1e-6, abs=1e-8)
 
 
@@ -277,7 +277,7 @@ def test_loss_depends_on_the_frame_only_through_its_axes() -> None:
     def loss(rot: np.ndarray) -> float:
         return float(
             stability_loss(
-                _t((p @ rot.T)[None]), _t((n @ rot.T)[None]), _t(f[None]), gravity=_t(rot @ g)
+                _t((p @ rot.T)[None]), _t((n @ rot.T)[None]), _t(f[None]), gravity_mps2=_t(rot @ g)
             )[0]
         )
 

@@ -66,7 +66,7 @@ def build_object_samples(
     out = []
     for i in range(len(res)):
         hand = res.hand.mesh(i)
-        label = label_grasp(hand, obj, gravity=tuple(cfg.g_mps2 * g), seed=cfg.seed)
+        label = label_grasp(hand, obj, gravity_mps2=tuple(cfg.g_mps2 * g), seed=cfg.seed)
         maps = contact_maps(hand, obj, contacts=label)
         assert maps.force is not None
         out.append(

@@ -78,7 +78,7 @@ def force_error(
     predicted: np.ndarray,
     hand: Any,
     obj: GraspObject,
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    gravity_mps2: tuple[float, float, float] = (0.0, 0.0, -9.81),
     search: Any = None,
     layer: Any = None,
 ) -> ForceErrorResult:
@@ -89,7 +89,7 @@ def force_error(
         hand: the generated hand (``HandMesh``, ``HandOutput`` of batch 1 or MANO parameters),
             canonical frame, metres.
         obj: the object.
-        gravity: (3,) m/s^2, canonical frame.
+        gravity_mps2: (3,) the acceleration, m/s^2, canonical frame.
         search: a ``forcegrasp.model.labelling.SearchConfig`` (the authors' search by default).
         layer: hand layer for MANO parameters.
     """
@@ -101,7 +101,7 @@ def force_error(
     if p.shape != (len(obj.points),):
         raise ValueError(f"predicted must be ({len(obj.points)},) newtons, got {p.shape}")
     mesh = hand_mesh_from(hand, layer)
-    label = label_grasp(mesh, obj, gravity=gravity, search=search, layer=layer)
+    label = label_grasp(mesh, obj, gravity_mps2=gravity_mps2, search=search, layer=layer)
     label_map = np.asarray(label.force_map(obj, mesh), dtype=np.float64).reshape(-1)
     nums = compare_force_maps(p, label_map)
     return ForceErrorResult(

@@ -237,7 +237,7 @@ def label_record(rec: dict[str, Any], base_dir: str) -> dict[str, Any]:
         label = label_grasp(
             subject,
             obj,
-            gravity=(0.0, 0.0, -STANDARD_GRAVITY),
+            gravity_mps2=(0.0, 0.0, -STANDARD_GRAVITY),
             search=_WORKER.get("search") or SearchConfig(),
             layer=layer,
         )

@@ -128,12 +128,13 @@ def curl_fingers(
 
 @dataclass
 class HandScene:
-    """A real-hand grasp scene: ``hand`` in the object's canonical frame, and the gravity to use."""
+    """A real-hand grasp scene: ``hand`` in the object's canonical frame, and the gravity to use
+    (``gravity_mps2``: the acceleration, m/s^2)."""
 
     name: str
     hand: HandMesh
     obj: GraspObject
-    gravity: tuple[float, float, float]
+    gravity_mps2: tuple[float, float, float]
     hand_pose: torch.Tensor  # (1, 45)
     transform: np.ndarray  # (4, 4): canonical hand = transform applied to layer(hand_pose)
 
@@ -144,7 +145,7 @@ def hand_scene(
     name: str,
     closed: bool,
     facing: tuple[float, float, float] = (0.0, 0.0, 1.0),
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    gravity_mps2: tuple[float, float, float] = (0.0, 0.0, -9.81),
 ) -> HandScene:
     """The hand with its palm ``facing`` the object (open, or with fingers curled round it)."""
     t, pose = palm_towards(layer, obj, np.asarray(facing))
@@ -152,7 +153,7 @@ def hand_scene(
         pose = curl_fingers(layer, obj, t, pose)
     with torch.no_grad():
         mesh = moved(layer(hand_pose=pose).mesh(0), t)
-    return HandScene(name, mesh, obj, gravity, pose, t)
+    return HandScene(name, mesh, obj, gravity_mps2, pose, t)
 
 
 def standard_scenes(layer: Any, objects: dict[str, GraspObject]) -> list[HandScene]:
@@ -163,7 +164,9 @@ def standard_scenes(layer: Any, objects: dict[str, GraspObject]) -> list[HandSce
         out.append(hand_scene(layer, obj, f"{name}/open-palm-up", closed=False))
         out.append(hand_scene(layer, obj, f"{name}/closed-palm-up", closed=True))
         out.append(
-            hand_scene(layer, obj, f"{name}/closed-sideways", closed=True, gravity=(9.81, 0.0, 0.0))
+            hand_scene(
+                layer, obj, f"{name}/closed-sideways", closed=True, gravity_mps2=(9.81, 0.0, 0.0)
+            )
         )
         out.append(
             hand_scene(layer, obj, f"{name}/closed-palm-down", closed=True, facing=(0.0, 0.0, -1.0))

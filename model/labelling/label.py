@@ -82,11 +82,12 @@ def pose_hand(params: Mapping[str, Any], layer: Any = None) -> HandMesh:
 def label_grasp(
     hand: Any,
     obj: GraspObject,
-    gravity: tuple[float, float, float] | np.ndarray = (0.0, 0.0, -9.81),
+    gravity_mps2: tuple[float, float, float] | np.ndarray = (0.0, 0.0, -9.81),
     search: SearchConfig | None = None,
     seed: int = 0,
     physics: PhysicsParams | None = None,
     layer: Any = None,
+    allow_weak_gravity: bool = False,
 ) -> ForceLabel:
     """Simulate the grasp in MuJoCo, search the contact damping ratio, read out the force label.
 
@@ -94,7 +95,8 @@ def label_grasp(
         hand: the hand in the object's canonical frame (metres): a ``HandMesh``, a ``HandOutput`` of
             batch 1, or MANO-format parameters (see ``hand_mesh_from``).
         obj: the object (canonical frame: metres, centre of mass at the origin).
-        gravity: (3,) m/s^2 in the canonical frame.
+        gravity_mps2: (3,) the acceleration, m/s^2, in the canonical frame (not a unit direction:
+            under 2 m/s^2 raises ``WeakGravityError`` unless ``allow_weak_gravity``).
         search: search settings (the authors' protocol by default).
         seed: recorded in the label. The simulation and the search are deterministic (no random
             draw anywhere), so the same inputs give the same label whatever the seed.
@@ -107,7 +109,9 @@ def label_grasp(
     cfg = search or SearchConfig()
     t0 = time.perf_counter()
     mesh = hand_mesh_from(hand, layer)
-    scene = build_scene(mesh, obj.mesh, obj.convex_parts(), gravity, physics)
+    scene = build_scene(
+        mesh, obj.mesh, obj.convex_parts(), gravity_mps2, physics, allow_weak_gravity
+    )
     result = search_dampratio(scene, cfg)
     r, b = result.rollouts, result.best
     n_run = int(r.n_steps_run[b])

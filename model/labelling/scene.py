@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from forcegrasp.model.gravity import check_gravity_mps2
 from forcegrasp.model.hand.constants import NUM_PARTS
 from forcegrasp.model.hand.types import HandMesh
 
@@ -214,8 +215,9 @@ def build_scene(
     hand: HandMesh,
     object_mesh: trimesh.Trimesh,
     object_parts: list[trimesh.Trimesh],
-    gravity: tuple[float, float, float] | np.ndarray = (0.0, 0.0, -9.81),
+    gravity_mps2: tuple[float, float, float] | np.ndarray = (0.0, 0.0, -9.81),
     params: PhysicsParams | None = None,
+    allow_weak_gravity: bool = False,
 ) -> Scene:
     """Compile the MuJoCo scene of one grasp.
 
@@ -223,7 +225,7 @@ def build_scene(
         hand: posed hand in the object's canonical frame (metres).
         object_mesh: the object mesh, canonical frame (metres, centre of mass at the origin).
         object_parts: its convex decomposition (each piece treated as convex by MuJoCo).
-        gravity: (3,) m/s^2.
+        gravity_mps2: (3,) the acceleration, m/s^2 (under 2 m/s^2 only with ``allow_weak_gravity``).
         params: physics settings; the authors' by default.
 
     Returns:
@@ -231,9 +233,10 @@ def build_scene(
     """
     mujoco = _mujoco()
     p = params or PhysicsParams()
-    g = np.asarray(gravity, dtype=np.float64).reshape(-1)
+    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(-1)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
-        raise ValueError(f"gravity must be 3 finite numbers (m/s^2), got {gravity!r}")
+        raise ValueError(f"gravity_mps2 must be 3 finite numbers (m/s^2), got {gravity_mps2!r}")
+    check_gravity_mps2(g, allow_weak=allow_weak_gravity)
     if not object_parts:
         raise ValueError("object has no convex pieces")
 

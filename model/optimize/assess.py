@@ -54,7 +54,7 @@ def solve_contacts(
         p[idx],
         n[idx],
         strength=s[idx],
-        gravity=g,
+        gravity_mps2=g,
         mu=cfg.mu,
         mass=cfg.mass_kg,
         inertia=inertia,

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from forcegrasp.model.gravity import check_gravity_mps2
+
 
 @dataclass(frozen=True)
 class ForceClosureResult:
@@ -128,7 +130,7 @@ def force_closure_qp(
     *,
     strength: np.ndarray | None = None,
     com: np.ndarray | None = None,
-    gravity: np.ndarray | tuple[float, float, float] = (0.0, 0.0, -9.81),
+    gravity_mps2: np.ndarray | tuple[float, float, float] = (0.0, 0.0, -9.81),
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: float | None = None,
@@ -142,7 +144,7 @@ def force_closure_qp(
         normals: (n, 3) unit outward object normals.
         strength: (n,) in [0, 1], scales each contact's force bound (default 1).
         com: (3,) centre of mass (default the origin).
-        gravity: (3,) gravitational acceleration, m/s^2.
+        gravity_mps2: (3,) gravitational acceleration, m/s^2 (``WeakGravityError`` under 2 m/s^2).
         mu: friction coefficient (the paper: 1).
         mass: kg (the protocol: 1).
         inertia: kg m^2 scalar; default ``0.4 m max|p - com|^2`` over the given points (the paper
@@ -156,7 +158,8 @@ def force_closure_qp(
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     n = p.shape[0]
-    g = np.asarray(gravity, dtype=np.float64).reshape(3)
+    check_gravity_mps2(gravity_mps2)
+    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
     c = np.zeros(3) if com is None else np.asarray(com, dtype=np.float64).reshape(3)
     if nrm.shape != p.shape:
         raise ValueError(f"normals {nrm.shape} must match points {p.shape}")
@@ -237,7 +240,7 @@ def energy_at_solution(
     sol: ForceClosureResult,
     *,
     com: torch.Tensor | None = None,
-    gravity: tuple[float, float, float] | np.ndarray = (0.0, 0.0, -9.81),
+    gravity_mps2: tuple[float, float, float] | np.ndarray = (0.0, 0.0, -9.81),
     mu: float = 1.0,
     mass: float = 1.0,
     inertia: float = 1.0,
@@ -253,7 +256,9 @@ def energy_at_solution(
         () tensor, the energy.
     """
     dtype = points.dtype
-    g = torch.as_tensor(np.asarray(gravity, dtype=np.float64), dtype=dtype, device=points.device)
+    g = torch.as_tensor(
+        np.asarray(gravity_mps2, dtype=np.float64), dtype=dtype, device=points.device
+    )
     if points.shape[0] == 0:
         return (g * g).sum()
     nrm = normals / normals.norm(dim=-1, keepdim=True).clamp(min=1e-12)

@@ -137,12 +137,12 @@ def select_keypoints_for(
     contact: np.ndarray,
     part: np.ndarray,
     force: np.ndarray,
-    gravity: np.ndarray | tuple[float, float, float] = (0.0, 0.0, -9.81),
+    gravity_mps2: np.ndarray | tuple[float, float, float] = (0.0, 0.0, -9.81),
     offset_m: float = 0.005,
 ) -> Any:
     """The paper's keypoint selection (``forcegrasp.model.keypoints``) on one set of maps.
 
-    ``gravity`` is the acceleration in m/s^2 (the canonical frame's -z by default); targets lie
+    ``gravity_mps2`` is the acceleration in m/s^2 (the canonical frame's -z by default); targets lie
     ``offset_m`` outside the surface (the paper's r = 5 mm).
     """
     from forcegrasp.model.keypoints import select_keypoints
@@ -153,7 +153,7 @@ def select_keypoints_for(
         contact=np.asarray(contact, dtype=np.float64),
         part=np.asarray(part, dtype=np.int64),
         force=np.asarray(force, dtype=np.float64),
-        gravity=np.asarray(gravity, dtype=np.float64),
+        gravity_mps2=np.asarray(gravity_mps2, dtype=np.float64),
         offset_m=offset_m,
     )
 

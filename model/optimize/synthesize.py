@@ -150,7 +150,7 @@ def _fc_torch(
         n[ii].double(),
         s[ii].double(),
         sol,
-        gravity=g,
+        gravity_mps2=g,
         mu=cfg.mu,
         mass=cfg.mass_kg,
         inertia=inertia,
@@ -313,12 +313,12 @@ def evaluate_candidates(
 
 
 def _keypoints(
-    obj: GraspObject, rec: dict[str, Any], gravity: np.ndarray, kp_offset_m: float = 0.005
+    obj: GraspObject, rec: dict[str, Any], gravity_mps2: np.ndarray, kp_offset_m: float = 0.005
 ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray]:
     """Keypoints by the paper's selection on the grasp's own maps (falls back to the 3 strongest
     QP part forces when the maps carry no force or the selection finds none)."""
     if rec["force"].sum() > 0:
-        ks = select_keypoints_for(obj, rec["contact"], rec["part"], rec["force"], gravity)
+        ks = select_keypoints_for(obj, rec["contact"], rec["part"], rec["force"], gravity_mps2)
         parts = np.asarray(ks.parts, dtype=np.int64)
         if parts.size:
             return (
