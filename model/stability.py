@@ -30,6 +30,13 @@ normalise the tangents (a bug: it scales the friction pyramid); here they are un
 chosen from the gravity direction (``b = normalise(g x n)``, ``t = n x b``; falling back to the lever arm
 ``p - p_CoM`` and then a world axis when parallel) so that the energy is invariant under rotating the
 whole scene together with gravity.
+
+Gravity here is always ``gravity_mps2``, an acceleration in m/s^2 (``forcegrasp.model.gravity``
+refuses one under 2 m/s^2, a mistaken unit direction, unless ``allow_weak_gravity``).
+
+Length: this file is longer than the project's ~600 lines on purpose. It holds one equation and
+its three solvers, which share the wrench system and the tangent basis and must stay in step (the
+tests tie them to each other); the issue that split the big files (15) judged it cohesive.
 """
 
 from __future__ import annotations
