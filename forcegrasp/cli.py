@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "generate": "generate stable grasps for a mesh",
     "evaluate": "score saved grasps against a mesh",
     "render": "draw saved grasps on their mesh to a PNG (headless)",
+    "view": "write saved grasps as one offline 3D web page",
     "benchmark": "run the HO3D benchmark protocol for a method",
     "label": "force-label a dataset of grasps in MuJoCo",
     "dataset": "build generator training data (synthesize, label, keep the maps)",

@@ -80,10 +80,11 @@ async def send_json(send: Send, status: int, body: dict[str, Any]) -> None:
 
 
 class ApiKeyMiddleware:
-    """When keys are configured, every route but ``/v1/health`` needs ``Authorization: Bearer KEY``
-    or ``X-API-Key: KEY``."""
+    """When keys are configured, every route but ``/v1/health`` and the viewer's page (``/viewer``:
+    no data; the page sends the key the user types) needs ``Authorization: Bearer KEY`` or
+    ``X-API-Key: KEY``."""
 
-    OPEN = frozenset({"/v1/health"})
+    OPEN = frozenset({"/v1/health", "/viewer"})
 
     def __init__(self, app: ASGIApp, keys: tuple[str, ...]) -> None:
         self.app, self.keys = app, tuple(k.encode() for k in keys)

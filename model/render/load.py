@@ -37,7 +37,7 @@ def read_document(path: str | Path) -> dict[str, Any]:
     return doc
 
 
-def _units_of(doc: dict[str, Any], units: str | None) -> str:
+def units_of(doc: dict[str, Any], units: str | None) -> str:
     if units and units != "auto":
         return units
     scale = (doc.get("object") or {}).get("scale_applied")
@@ -157,7 +157,7 @@ def load_scenes(
     doc = read_document(grasps_path)
     hands, gravity = read_grasps(grasps_path)
     g = np.array([0.0, 0.0, -1.0]) if gravity is None else gravity / np.linalg.norm(gravity)
-    obj = load_object(Path(mesh_path), gravity=g, units=_units_of(doc, units))
+    obj = load_object(Path(mesh_path), gravity=g, units=units_of(doc, units))
     if layer is None:
         from forcegrasp.model.hand import HandLayer
 
