@@ -23,7 +23,9 @@ from forcegrasp.cli import main
 
 pytest.importorskip("matplotlib")
 
-ENV = {"FORCEGRASP_METHODS": "heuristic-wrap"}
+KEY = "viewer-test-key"
+ENV = {"FORCEGRASP_METHODS": "heuristic-wrap", "FORCEGRASP_API_KEYS": KEY}
+AUTH = {"X-API-Key": KEY}
 
 
 @pytest.fixture(scope="module")
@@ -107,21 +109,26 @@ def test_static_page_draws_hand_object_forces_and_turns(tmp_path: Path, page: Pa
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     s = Server(tmp_path_factory.mktemp("viewer"), workers=0, env=ENV)
-    s.wait_ready()
+    s.wait_ready(headers=AUTH)
     yield s
     s.stop()
 
 
 def test_viewer_route_and_object_helper(server: Server) -> None:
-    r = httpx.get(server.url + "/viewer", timeout=30)
+    r = httpx.get(server.url + "/viewer", timeout=30)  # the page is open, the API is not
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
     assert "three.js 0.187.0" in r.text and "<script src" not in r.text
     box = trimesh.creation.box((60.0, 50.0, 80.0))  # millimetres
     box.apply_translation([100.0, 0.0, 0.0])
+    stl = box.export(file_type="stl")
+    files = {"mesh": ("b.stl", stl)}
+    r = httpx.post(server.url + "/viewer/object", files=files, timeout=60)
+    assert r.status_code == 401
     r = httpx.post(
         server.url + "/viewer/object",
-        files={"mesh": ("b.stl", box.export(file_type="stl"))},
+        files=files,
         data={"params": json.dumps({"units": "mm"})},
+        headers=AUTH,
         timeout=60,
     )
     assert r.status_code == 200, r.text
@@ -133,7 +140,10 @@ def test_viewer_route_and_object_helper(server: Server) -> None:
     assert np.allclose(v.min(0), [0.07, -0.025, -0.04], atol=1e-4)
     assert np.allclose(v.max(0), [0.13, 0.025, 0.04], atol=1e-4)
     bad = httpx.post(
-        server.url + "/viewer/object", files={"mesh": ("b.stl", b"not a mesh")}, timeout=30
+        server.url + "/viewer/object",
+        files={"mesh": ("b.stl", b"not a mesh")},
+        headers=AUTH,
+        timeout=30,
     )
     assert bad.status_code in (400, 422) and "code" in bad.json()
 
@@ -142,6 +152,11 @@ def test_viewer_upload_draws_the_answer(tmp_path: Path, server: Server, page: Pa
     mesh = _box(tmp_path / "box.stl")
     page.navigate(server.url + "/viewer")
     page.wait_for("window.fgViewer && fgViewer.state === 'ready'")
+    page.wait_for("fgViewer.message.includes('API key')")  # /v1/ready said 401
+    page.eval(
+        f"const k = document.getElementById('fg-key'); k.value = '{KEY}';"
+        " k.dispatchEvent(new Event('change'))"
+    )
     page.wait_for("[...document.querySelectorAll('#fg-method option')].map(o => o.value)"
                   ".join() === 'heuristic-wrap'")  # fmt: skip
     page.eval("document.getElementById('fg-n').value = '1'")

@@ -605,7 +605,12 @@ async function generate(view) {
 
 async function fillMethods() {
   try {
-    const r = await fetch("/v1/ready", { headers: $("fg-key").value ? { "X-API-Key": $("fg-key").value } : {} });
+    const key = $("fg-key").value.trim();
+    const r = await fetch("/v1/ready", { headers: key ? { "X-API-Key": key } : {} });
+    if (r.status === 401 || r.status === 403) {
+      setState("ready", "this service needs an API key: type it below");
+      return;
+    }
     const body = await r.json();
     const methods = body.methods || (body.details && body.details[0] && body.details[0].methods) || {};
     const sel = $("fg-method");
@@ -643,6 +648,7 @@ async function main() {
     } else {
       $("fg-go").addEventListener("click", () => generate(view));
       setState("ready", "upload a mesh and press Generate");
+      $("fg-key").addEventListener("change", fillMethods);
       fillMethods();
     }
   } catch (e) {
