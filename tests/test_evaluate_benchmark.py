@@ -108,3 +108,47 @@ def bm_free_fall() -> float:
     from forcegrasp.model.evaluate import free_fall_cm
 
     return free_fall_cm(35)
+
+
+def test_a_killed_run_resumes_without_redoing_finished_grasps(tmp_path):
+    calls: list[int] = []
+
+    def counting(obj, n, seed):
+        calls.append(seed)
+        return _far_box(obj, n, seed)
+
+    kw = dict(
+        objects=[TRAIN_OBJECT], rotations=3, seed=0, metrics=("displacement",), progress=False
+    )
+    first = bm.run_benchmark(counting, out_dir=tmp_path, method_name="far", **kw)
+    assert len(calls) == 3
+    lines = (tmp_path / "grasps.jsonl").read_text().splitlines()
+    assert len(lines) == 3 and json.loads(lines[0])["humanlike_tray"] is False
+    # A kill after the first grasp, in the middle of writing the second.
+    (tmp_path / "grasps.jsonl").write_text(lines[0] + "\n" + lines[1][:40])
+    calls.clear()
+    again = bm.run_benchmark(counting, out_dir=tmp_path, method_name="far", **kw)
+    assert len(calls) == 2  # the finished grasp is not run again
+    assert [r.score.displacement_cm for r in again.rows] == pytest.approx(
+        [r.score.displacement_cm for r in first.rows]
+    )
+    assert again.report.humanlike == {"tray_pct": 0.0, "pad_opposition_pct": 0.0}
+    assert "tray poses 0.0 %" in again.report.to_markdown()
+    assert len((tmp_path / "grasps.jsonl").read_text().splitlines()) == 3
+    calls.clear()
+    bm.run_benchmark(counting, out_dir=tmp_path, method_name="far", **kw)
+    assert calls == []
+    with pytest.raises(ValueError, match="another run"):
+        bm.run_benchmark(counting, out_dir=tmp_path, method_name="other", **kw)
+
+
+def test_workers_give_the_same_rows(tmp_path):
+    kw = dict(
+        objects=[TRAIN_OBJECT], rotations=2, seed=1, metrics=("displacement",), progress=False
+    )
+    one = bm.run_benchmark(_far_box, **kw)
+    two = bm.run_benchmark(_far_box, workers=2, out_dir=tmp_path, **kw)
+    assert [r.rotation_index for r in two.rows] == [0, 1]
+    assert [r.score.displacement_cm for r in two.rows] == pytest.approx(
+        [r.score.displacement_cm for r in one.rows]
+    )

@@ -175,6 +175,8 @@ class BenchmarkRow:
     to_input: list[list[float]] | None = None
     method_seconds: float = math.nan
     method_error: str | None = None
+    joints: list[list[float]] | None = None
+    humanlike: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -187,8 +189,32 @@ class BenchmarkRow:
             "method_error": self.method_error,
             "hand_canonical": self.hand,
             "to_input": self.to_input,
+            "joints_canonical": self.joints,
             **{f"score_{k}": v for k, v in self.score.to_dict().items() if k != "meta"},
+            **{f"humanlike_{k}": v for k, v in (self.humanlike or {}).items()},
         }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> BenchmarkRow:
+        """The row written by :meth:`to_dict` (a resumed run reads its finished rows back)."""
+        score = GraspScore.from_dict(
+            {k[len("score_") :]: v for k, v in d.items() if k.startswith("score_")}
+        )
+        score.meta = {"object": d["object"], "rotation_index": d["rotation_index"]}
+        hl = {k[len("humanlike_") :]: v for k, v in d.items() if k.startswith("humanlike_")}
+        ms = d.get("method_seconds")
+        return cls(
+            object=d["object"],
+            rotation_index=int(d["rotation_index"]),
+            rotation=d["rotation"],
+            score=score,
+            hand=d.get("hand_canonical") or {},
+            to_input=d.get("to_input"),
+            method_seconds=math.nan if ms is None else float(ms),
+            method_error=d.get("method_error"),
+            joints=d.get("joints_canonical"),
+            humanlike=hl or None,
+        )
 
 
 @dataclass
@@ -247,6 +273,85 @@ def _json_safe(x: Any) -> Any:
     return x
 
 
+def _grasp_job(
+    fn: MethodFn, o: str, i: int, r: np.ndarray, seed: int, metrics: Sequence[str]
+) -> BenchmarkRow:
+    """One grasp of the protocol: load, run the method, score, the human-likeness checks."""
+    from forcegrasp.model.evaluate.humanlike import humanlike_score
+
+    obj = load_benchmark_object(o, r)
+    grasp_seed = zlib.crc32(f"{seed}:{o}:{i}".encode())
+    t0 = time.perf_counter()
+    error = None
+    mesh: HandMesh | None = None
+    params: dict = {}
+    try:
+        meshes, plist = hands_from_method_output(fn(obj, 1, grasp_seed))
+        if not meshes:
+            error = "method returned no grasp"
+        else:
+            mesh, params = meshes[0], plist[0]
+    except Exception as e:  # a method failing on one object must not stop the benchmark
+        error = f"{type(e).__name__}: {e}"
+    dt = time.perf_counter() - t0
+    joints = None
+    humanlike = None
+    if mesh is not None:
+        score = score_grasps(mesh, obj, metrics=metrics)[0]
+        joints = np.asarray(mesh.joints, dtype=np.float64).tolist()
+        h = humanlike_score(mesh, obj)
+        humanlike = {"tray": h.tray, "pad_opposition": h.pad_opposition}
+    else:
+        score = GraspScore()
+    score.meta = {"object": o, "rotation_index": i}
+    return BenchmarkRow(
+        object=o,
+        rotation_index=i,
+        rotation=np.asarray(r).tolist(),
+        score=score,
+        hand=params,
+        to_input=np.asarray(obj.to_input).tolist(),
+        method_seconds=dt,
+        method_error=error,
+        joints=joints,
+        humanlike=humanlike,
+    )
+
+
+_WORKER_FN: MethodFn | None = None
+
+
+def _worker_init(fn: MethodFn) -> None:
+    global _WORKER_FN
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER_FN = fn
+
+
+def _worker_run(args: tuple[str, int, np.ndarray, int, tuple[str, ...]]) -> dict[str, Any]:
+    assert _WORKER_FN is not None
+    o, i, r, seed, metrics = args
+    return _grasp_job(_WORKER_FN, o, i, r, seed, metrics).to_dict()
+
+
+def finished_rows(path: Path) -> list[BenchmarkRow]:
+    """The rows already in ``path`` (``grasps.jsonl`` of an interrupted run); a trailing partial
+    line (a killed write) is cut off the file."""
+    from forcegrasp.model.labelling.batch import done_ids
+
+    if not path.exists():
+        return []
+    done_ids(path)  # truncates a partial last line
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(BenchmarkRow.from_dict(json.loads(line)))
+        except (ValueError, KeyError):
+            continue  # a garbled line: that grasp is redone
+    return rows
+
+
 def run_benchmark(
     method: str | MethodFn,
     objects: Sequence[str] = HO3D_OBJECTS,
@@ -255,6 +360,8 @@ def run_benchmark(
     metrics: Sequence[str] = METRICS,
     progress: bool = True,
     method_name: str | None = None,
+    out_dir: str | Path | None = None,
+    workers: int = 1,
 ) -> BenchmarkResult:
     """Run the HO3D protocol for ``method`` (a registered name or a callable).
 
@@ -266,6 +373,11 @@ def run_benchmark(
             ``crc32(f"{seed}:{o}:{i}")`` so each grasp is reproducible on its own.
         metrics: which per-grasp metrics to run (``scoring.METRICS``).
         progress: tqdm bar on stderr.
+        out_dir: when given, each finished grasp is appended to ``out_dir/grasps.jsonl`` at once
+            (flushed), and grasps already there are not run again: a killed run resumes where it
+            stopped. ``out_dir/run.json`` records the method, seed, rotations and metrics; a
+            folder of a different run is refused (``ValueError``).
+        workers: processes running grasps in parallel (``fork``; 1 runs in this process).
 
     Returns:
         ``BenchmarkResult`` (``.write(out_dir)`` writes the files). A method that raises or returns
@@ -277,55 +389,68 @@ def run_benchmark(
     for o in objects:
         if not isinstance(o, str) or not o:
             raise ValueError(f"bad object name {o!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     rots = {o: object_rotations(o, rotations, seed) for o in objects}
     jobs = [(o, i) for o in objects for i in range(rotations)]
+    done: dict[tuple[str, int], BenchmarkRow] = {}
+    writer = None
+    if out_dir is not None:
+        from forcegrasp.model.labelling.batch import ResultWriter
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        run_info = {"method": label, "seed": seed, "rotations": rotations, "metrics": list(metrics)}
+        info_path = out / "run.json"
+        if info_path.exists():
+            old = json.loads(info_path.read_text())
+            if old != run_info:
+                raise ValueError(
+                    f"{out} holds another run ({old}); this one is {run_info}: use another folder"
+                )
+        else:
+            info_path.write_text(json.dumps(run_info) + "\n")
+        wanted = set(jobs)
+        for row in finished_rows(out / "grasps.jsonl"):
+            key = (row.object, row.rotation_index)
+            if key in wanted:
+                done[key] = row
+        writer = ResultWriter(out / "grasps.jsonl")
+    todo = [j for j in jobs if j not in done]
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(jobs), desc=f"benchmark {label}", unit="grasp")
-    rows: list[BenchmarkRow] = []
-    joints: list[np.ndarray] = []
+        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"benchmark {label}",
+                   unit="grasp")  # fmt: skip
     t_start = time.perf_counter()
-    for o, i in jobs:
-        r = rots[o][i]
-        obj = load_benchmark_object(o, r)
-        grasp_seed = zlib.crc32(f"{seed}:{o}:{i}".encode())
-        t0 = time.perf_counter()
-        error = None
-        mesh: HandMesh | None = None
-        params: dict = {}
-        try:
-            meshes, plist = hands_from_method_output(fn(obj, 1, grasp_seed))
-            if not meshes:
-                error = "method returned no grasp"
-            else:
-                mesh, params = meshes[0], plist[0]
-        except Exception as e:  # a method failing on one object must not stop the benchmark
-            error = f"{type(e).__name__}: {e}"
-        dt = time.perf_counter() - t0
-        if mesh is not None:
-            score = score_grasps(mesh, obj, metrics=metrics)[0]
-            joints.append(np.asarray(mesh.joints, dtype=np.float64))
-        else:
-            score = GraspScore()
-        score.meta = {"object": o, "rotation_index": i}
-        rows.append(
-            BenchmarkRow(
-                object=o,
-                rotation_index=i,
-                rotation=np.asarray(r).tolist(),
-                score=score,
-                hand=params,
-                to_input=np.asarray(obj.to_input).tolist(),
-                method_seconds=dt,
-                method_error=error,
-            )
-        )
+
+    def finish(row: BenchmarkRow) -> None:
+        done[(row.object, row.rotation_index)] = row
+        if writer is not None:
+            writer.write(_json_safe(row.to_dict()))
         if bar is not None:
             bar.update(1)
-    if bar is not None:
-        bar.close()
+
+    try:
+        if workers == 1 or len(todo) <= 1:
+            for o, i in todo:
+                finish(_grasp_job(fn, o, i, rots[o][i], seed, metrics))
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("fork")
+            args = [(o, i, rots[o][i], seed, tuple(metrics)) for o, i in todo]
+            with ctx.Pool(workers, initializer=_worker_init, initargs=(fn,)) as pool:
+                for d in pool.imap_unordered(_worker_run, args):
+                    finish(BenchmarkRow.from_dict(d))
+    finally:
+        if writer is not None:
+            writer.close()
+        if bar is not None:
+            bar.close()
+    rows = [done[j] for j in jobs]
+    joints = [np.asarray(row.joints, dtype=np.float64) for row in rows if row.joints is not None]
     n_method_failed = sum(1 for row in rows if row.method_error)
     meta = {
         "method": label,
@@ -335,15 +460,30 @@ def run_benchmark(
         "seed": seed,
         "metrics": list(metrics),
         "method_failures": n_method_failed,
-        "seconds_total": round(time.perf_counter() - t_start, 3),
+        "seconds_this_session": round(time.perf_counter() - t_start, 3),
+        "workers": workers,
         "seconds_per_grasp_method": _mean([row.method_seconds for row in rows]),
     }
+    note = getattr(fn, "ranking_note", None)
+    if note:
+        meta["distinction_note"] = str(note)
     report = Report.from_scores(
         [row.score for row in rows], joints=np.stack(joints) if joints else None, meta=meta
     )
+    report.humanlike = humanlike_shares(rows)
     if n_method_failed:
         report.failures["method"] = n_method_failed
     return BenchmarkResult(report=report, rows=rows, rotations=rots)
+
+
+def humanlike_shares(rows: Sequence[BenchmarkRow]) -> dict[str, float] | None:
+    """Tray and pad-opposition shares (percent of all rows; a failed grasp counts as neither)."""
+    if not rows or all(r.humanlike is None for r in rows):
+        return None
+    n = len(rows)
+    tray = sum(1 for r in rows if r.humanlike and r.humanlike.get("tray"))
+    opp = sum(1 for r in rows if r.humanlike and r.humanlike.get("pad_opposition"))
+    return {"tray_pct": 100.0 * tray / n, "pad_opposition_pct": 100.0 * opp / n}
 
 
 def _mean(xs: Sequence[float]) -> float:

@@ -103,7 +103,9 @@ class Report:
         rates: metric -> ``RateSummary`` (see ``RATE_METRICS``).
         diversity: entropy and cluster size over all grasps (None when joints were not given).
         failures: failure reason -> count (PyBullet and MuJoCo runs).
-        meta: free-form description (method, seed, objects, protocol...).
+        meta: free-form description (method, seed, objects, protocol...); ``distinction_note``,
+            when present, is printed beside the distinction figures.
+        humanlike: ``tray_pct`` and ``pad_opposition_pct`` (``evaluate.humanlike``), or None.
     """
 
     n_grasps: int
@@ -112,6 +114,7 @@ class Report:
     diversity: DiversityResult | None = None
     failures: dict[str, int] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    humanlike: dict[str, float] | None = None
 
     @classmethod
     def from_scores(
@@ -161,6 +164,7 @@ class Report:
                 "diversity": asdict(self.diversity) if self.diversity else None,
                 "failures": dict(self.failures),
                 "meta": self.meta,
+                "humanlike": self.humanlike,
             }
         )
 
@@ -177,6 +181,7 @@ class Report:
             diversity=DiversityResult(**{**div, "counts": tuple(div["counts"])}) if div else None,
             failures=dict(d.get("failures", {})),
             meta=dict(d.get("meta", {})),
+            humanlike=d.get("humanlike"),
         )
 
     @classmethod
@@ -204,6 +209,8 @@ class Report:
             return "n/a" if not math.isfinite(x) else f"{x:.{nd}f}"
 
         h = self.headline()
+        note = self.meta.get("distinction_note")
+        star = " (*)" if note else ""
         lines = []
         if title:
             lines += [f"# {title}", ""]
@@ -217,7 +224,8 @@ class Report:
         lines += [
             f"{self.n_grasps} grasps. Columns as in the paper's tables, then the 1 s horizon.",
             "",
-            "| disp. cm | stable % | distinction % | contact % | pen. vol cm^3 | entropy | cluster "
+            f"| disp. cm | stable % | distinction %{star} | contact % | pen. vol cm^3 | entropy "
+            "| cluster "
             "| disp. 1 s cm | stable 1 s % |",
             "|---|---|---|---|---|---|---|---|---|",
             f"| {f(h['disp_cm'])} | {f(h['stable_pct'], 1)} | {f(h['distinction_pct'], 1)} "
@@ -236,7 +244,19 @@ class Report:
         lines += ["", "| rate | % | count | of |", "|---|---|---|---|"]
         for name, (_, label) in RATE_METRICS.items():
             r = self.rates[name]
-            lines.append(f"| {label} | {f(r.percent, 1)} | {r.count} | {r.n} |")
+            mark = star if name in ("six_direction", "distinction") else ""
+            lines.append(f"| {label}{mark} | {f(r.percent, 1)} | {r.count} | {r.n} |")
+        if note:
+            lines += ["", f"(*) {note}"]
+        if self.humanlike:
+            hl = self.humanlike
+            lines += [
+                "",
+                f"Human-likeness (`evaluate.humanlike`): tray poses {f(hl['tray_pct'], 1)} % "
+                f"(palm centroid below the centre of mass, palm facing within 60 deg of up); "
+                f"pad opposition {f(hl['pad_opposition_pct'], 1)} % (thumb pad and another finger "
+                "pad touching, object normals more than 90 deg apart).",
+            ]
         if self.diversity:
             d = self.diversity
             lines += [

@@ -34,11 +34,33 @@ class PhysicsMethod:
         self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
     ) -> CanonicalGrasps:
         out = self._synthesize(
-            obj, n, gravity=gravity, seed=seed, layer=hand_layer(), progress=False
-        )
+            obj, n, gravity=gravity, seed=seed, layer=hand_layer(), progress=False,
+            config=self.config(),
+        )  # fmt: skip
         if progress is not None:
             progress(1.0)
         return canonical_from_synthesis(out)
+
+    def config(self) -> Any:
+        """The ``SynthConfig`` of the method (None: the synthesizer's defaults)."""
+        return None
+
+
+class PhysicsCheckedMethod(PhysicsMethod):
+    """``physics`` with its candidates re-ranked by a MuJoCo hold test (1 s under the request's
+    gravity, then the six axis directions; ``forcegrasp.model.optimize.hold_check``)."""
+
+    name = "physics-checked"
+    ranking_note = (
+        "physics-checked ranks its candidates by a MuJoCo hold test that includes the six "
+        "gravity directions of the evaluation's six-direction test (same scene and settings): "
+        "its six-direction and distinction figures are not independent of its ranking."
+    )
+
+    def config(self) -> Any:
+        from forcegrasp.model.optimize.config import checked_config
+
+        return checked_config()
 
 
 def canonical_from_synthesis(out: Any) -> CanonicalGrasps:

@@ -40,6 +40,31 @@ def soft_part_contacts(
     return p, n, strength, dmin
 
 
+def pads_oppose(dmin: np.ndarray, normals: np.ndarray, contact_m: float) -> bool:
+    """The thumb pad and some finger pad both within ``contact_m`` of the surface with contact
+    normals more than 90 degrees apart (``dmin`` (16,) metres, ``normals`` (16, 3))."""
+    from forcegrasp.model.optimize.grip import FINGER_PADS, THUMB_PAD
+
+    if dmin[THUMB_PAD] >= contact_m:
+        return False
+    nt = normals[THUMB_PAD]
+    return any(dmin[h] < contact_m and float(nt @ normals[h]) < 0.0 for h in FINGER_PADS)
+
+
+def is_tray(
+    vertices: torch.Tensor, joints: torch.Tensor, parts: torch.Tensor, g_unit: np.ndarray
+) -> bool:
+    """A tray pose: palm centroid below the centre of mass (the origin) and the palm facing within
+    60 degrees of up (``-g_unit``); ``forcegrasp.model.evaluate.humanlike`` defines it the same."""
+    from forcegrasp.model.evaluate.humanlike import TRAY_MAX_ANGLE_DEG, palm_normal
+
+    up = -np.asarray(g_unit, dtype=np.float64)
+    v = vertices.detach().double().numpy()
+    palm = v[parts.numpy() == 0].mean(0)
+    n = palm_normal(joints.detach().double().numpy())
+    return bool(palm @ up < 0.0 and n @ up >= np.cos(np.radians(TRAY_MAX_ANGLE_DEG)))
+
+
 def solve_contacts(
     p: np.ndarray,
     n: np.ndarray,
@@ -113,9 +138,10 @@ def maps_from_hand(
 
 
 def assess_hands(
-    obj: GraspObject, out: HandOutput, g_unit: np.ndarray, cfg: SynthConfig
+    obj: GraspObject, out: HandOutput, g_unit: np.ndarray, cfg: SynthConfig, maps: bool = True
 ) -> list[dict[str, Any]]:
-    """Per grasp of ``out``: force-closure energies, QP part forces, penetration, maps."""
+    """Per grasp of ``out``: force-closure energies, QP part forces, penetration, and (when
+    ``maps``) the maps; :func:`add_maps` adds them later to the records that need them."""
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
     g = g_unit * cfg.gravity_mps2
@@ -143,19 +169,17 @@ def assess_hands(
         total_f = part_force.sum()
         palm_share = float(part_force[0] / total_f) if total_f > 0 else 0.0
         n_parts = int(act.sum())
+        opposed = pads_oppose(d, n, cfg.contact_dist_m)
+        tray = is_tray(out.vertices[b], out.joints[b], out.parts, g_unit)
         score = (
             sol.energy
             + 0.5 * sol_np.energy
-            + 10.0 * max(0.0, depth_mm - 3.0)
+            + 10.0 * max(0.0, depth_mm - 1000.0 * cfg.squeeze_cap_m)
+            + (100.0 if depth_mm >= 5.0 else 0.0)
             + (100.0 if n_parts < 2 else 0.0)
+            + (0.0 if opposed else cfg.rank_opposition_penalty)
+            + (cfg.rank_tray_penalty if tray else 0.0)
         )
-        # Maps.
-        contact, part = _maps(obj, out.vertices[b], out.parts)
-        force = np.zeros(obj_pts.shape[0], dtype=np.float64)
-        for h in idx[sol.forces_n > 1e-6] if len(idx) else []:
-            aff = (part == h) & (contact > 0.11)
-            if aff.any():
-                force[aff] = part_force[h] / aff.sum()
         recs.append(
             {
                 "energies": {
@@ -165,14 +189,30 @@ def assess_hands(
                     "n_contact_parts": float(n_parts),
                     "palm_force_share": palm_share,
                     "qp_force_n": float(total_f),
+                    "pad_opposition": float(opposed),
+                    "tray": float(tray),
                     "score": float(score),
                 },
                 "part_force": part_force,
                 "part_points": p,
                 "part_normals": n,
-                "contact": contact,
-                "part": part,
-                "force": force,
+                "qp_parts": idx[sol.forces_n > 1e-6] if len(idx) else idx,
             }
         )
+        if maps:
+            add_maps(obj, out.vertices[b], out.parts, recs[-1])
     return recs
+
+
+def add_maps(
+    obj: GraspObject, vertices: torch.Tensor, parts: torch.Tensor, rec: dict[str, Any]
+) -> None:
+    """Add ``contact``, ``part`` and ``force`` (N,) maps of one hand (V, 3) to its record: the QP's
+    part forces spread evenly over each part's contact points (contact > 0.11, nearest part)."""
+    contact, part = _maps(obj, vertices, parts)
+    force = np.zeros(contact.shape[0], dtype=np.float64)
+    for h in rec["qp_parts"]:
+        aff = (part == h) & (contact > 0.11)
+        if aff.any():
+            force[aff] = rec["part_force"][h] / aff.sum()
+    rec.update(contact=contact, part=part, force=force)

@@ -90,8 +90,26 @@ class SynthConfig:
         steps: Adam steps of the contact / penetration / force-closure optimisation.
         lr_rot, lr_transl, lr_pose: Adam learning rates (axis-angle rad, metres, finger rad).
         start_offset_m: the palm starts this far off the surface along the approach.
-        below_share: share of candidates whose palm approaches from below (approach d_z > 0.85);
-            the rest come from the side-below (0.15 < d_z < 0.85).
+        approach_shares: (band, share) pairs of the approach directions: ``below`` (palm under
+            the object, cosine with up 0.85-1), ``side`` (-0.5-0.5), ``above`` (-1 to -0.5); see
+            ``candidates.approach_direction``. Against gravity is one option among several.
+        local_radius_m: the object's local size at a candidate's contact is measured over the
+            object points within this distance of it.
+        size_rule: choose the grasp type from the local size and the spin from the thin
+            direction (``candidates``); False gives the old uniform types and random spin.
+        spin_jitter_rad: standard deviation of the spin about the thin-direction alignment.
+        squeeze_depth_m: after contact, the squeezing parts (the thumb pad and the pre-shape's
+            opposing pads and palm) are pulled this deep into the object and their vertices are
+            not penalised down to this depth (the target of 1-3 mm of the issue).
+        squeeze_cap_m: hard cap on any hand vertex's depth (penalised with ``w_cap``).
+        squeeze_start: share of the steps after which the squeeze starts (contact first).
+        w_oppose: weight of the pad-opposition term (the thumb pad's contact and the best
+            opposing finger pad's contact on opposite sides, along the surface normals).
+        w_cap: weight of the depth cap.
+        rank_opposition_penalty: added to the ranking score of a candidate whose thumb pad does not
+            oppose a finger pad (contact normals more than 90 degrees apart).
+        rank_tray_penalty: added to the ranking score of a tray pose (palm centroid below the
+            centre of mass, palm facing within 60 degrees of up).
         w_attract, w_pene, w_fc, w_palm_only, w_thumb, w_prior, w_self_pene: loss weights.
             ``w_fc`` (force-closure energy) and ``w_palm_only`` (the same energy without the palm)
             are 0 by default: measured on 16 grasps of training shapes (cylinder, 5x8x12 cm box,
@@ -105,16 +123,32 @@ class SynthConfig:
         nn_every: refresh the nearest hand vertices every this many steps.
         contact_dist_m: a hand part is in contact within this distance of the surface.
         mass_kg, gravity_mps2: the protocol's 1 kg and 9.81 m/s^2.
+        hold_check: re-rank the candidates by a MuJoCo hold test (``synthesize.hold_checked_order``,
+            the ``physics-checked`` method).
+        hold_check_six: the hold test also runs the six axis gravity directions (the evaluation's
+            six-direction test: say so beside any distinction figure of a method that uses it).
+        hold_check_max: at most this many candidates are tested per returned grasp.
+        hold_check_s: simulated seconds of the hold test.
     """
 
     candidates_per_grasp: int = 4
-    batch_size: int = 16
+    batch_size: int = 64
     steps: int = 200
     lr_rot: float = 1e-2
     lr_transl: float = 2e-3
     lr_pose: float = 3e-2
     start_offset_m: float = 0.015
-    below_share: float = 0.6
+    approach_shares: tuple[tuple[str, float], ...] = (("below", 0.2), ("side", 0.5), ("above", 0.3))
+    local_radius_m: float = 0.05
+    size_rule: bool = True
+    spin_jitter_rad: float = 0.3
+    squeeze_depth_m: float = 0.002
+    squeeze_cap_m: float = 0.004
+    squeeze_start: float = 0.5
+    w_oppose: float = 1.0
+    w_cap: float = 100.0
+    rank_opposition_penalty: float = 10.0
+    rank_tray_penalty: float = 3.0
     w_attract: float = 1.0
     w_pene: float = 1.0
     w_fc: float = 0.0
@@ -126,10 +160,20 @@ class SynthConfig:
     max_part_force_n: float = 20.0
     force_reg: float = 1e-4
     fc_every: int = 10
-    nn_every: int = 10
+    nn_every: int = 20
     contact_dist_m: float = 0.005
     mass_kg: float = 1.0
     gravity_mps2: float = 9.81
+    hold_check: bool = False
+    hold_check_six: bool = True
+    hold_check_max: int = 8
+    hold_check_s: float = 1.0
 
     def with_(self, **kw: object) -> SynthConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
+
+
+def checked_config() -> SynthConfig:
+    """The configuration of the ``physics-checked`` method: more candidates, re-ranked by the
+    MuJoCo hold test (1 s under the request's gravity, then the six axis directions)."""
+    return SynthConfig(candidates_per_grasp=6, hold_check=True, hold_check_six=True)

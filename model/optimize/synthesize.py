@@ -34,8 +34,14 @@ import torch
 from forcegrasp.model.hand.constants import FINGER_TIP_KEYPOINT, NUM_PARTS
 from forcegrasp.model.hand.types import HandOutput
 from forcegrasp.model.objects.types import GraspObject
+from forcegrasp.model.optimize import grip as G
 from forcegrasp.model.optimize import losses as L
-from forcegrasp.model.optimize.assess import assess_hands, soft_part_contacts, solve_contacts
+from forcegrasp.model.optimize.assess import (
+    add_maps,
+    assess_hands,
+    soft_part_contacts,
+    solve_contacts,
+)
 from forcegrasp.model.optimize.candidates import Candidate, make_candidates
 from forcegrasp.model.optimize.config import SynthConfig
 from forcegrasp.model.optimize.force_closure import (
@@ -204,6 +210,9 @@ def optimise_candidates(
     for b, c in enumerate(cands):
         for h in PRESHAPES[c.grasp_type].contact_parts:
             attract_w[b, h] = 1.0
+    squeeze_w = G.squeeze_parts(types)
+    finger_mask = G.opposition_masks(types)
+    squeeze_from = int(round(cfg.squeeze_start * cfg.steps))
     g = g_unit * cfg.gravity_mps2
     radius = float(np.linalg.norm(obj.points, axis=1).max())
     inertia = 0.4 * cfg.mass_kg * radius**2
@@ -217,6 +226,7 @@ def optimise_candidates(
     sols: list[tuple[Any, ...]] = [()] * bsz
     nn_idx = None
     nearest: torch.Tensor | None = None
+    vn: torch.Tensor | None = None
     # The force-closure terms (off by default) need the per-part contacts and the QP; without
     # them one nearest-vertex search per grasp serves the hand-inside test.
     need_fc = cfg.w_fc > 0 or cfg.w_palm_only > 0
@@ -226,17 +236,30 @@ def optimise_candidates(
         opt.zero_grad(set_to_none=True)
         out = layer(global_orient=go, hand_pose=pose_argument(layer, pose), transl=tr)
         sdf = obj.sdf(out.vertices)
+        squeezing = cfg.squeeze_depth_m > 0 and step >= squeeze_from
+        allow = G.allowed_depth(out.parts, squeeze_w, cfg.squeeze_depth_m, squeezing)
         pmin = _part_mins(sdf, out.parts)
-        attract = (attract_w * torch.relu(pmin)).sum(-1) * 100.0
-        pene = torch.relu(-sdf).sum(-1) * 100.0
+        target = squeeze_w * cfg.squeeze_depth_m if squeezing else 0.0
+        attract = (attract_w * torch.relu(pmin + target)).sum(-1) * 100.0
+        pene = torch.relu(-sdf - allow).sum(-1) * 100.0
+        cap = torch.relu(-sdf - cfg.squeeze_cap_m).sum(-1) * 100.0
+        refresh = step % cfg.nn_every == 0 or nearest is None
         if need_fc:
             if step % cfg.nn_every == 0:
                 nn_idx = L.nearest_part_vertices(obj_pts, out.vertices, out.parts)
             per_part, nearest = L.part_distances(obj_pts, out.vertices, out.parts, nn_idx)
-        elif step % cfg.nn_every == 0 or nearest is None:
+        elif refresh:
             _, nearest = L.target_vertex_index(obj_pts, out.vertices, out.parts, no_part, no_use)
-        vn = L.vertex_normals(out.vertices, out.faces)
-        pene = pene + L.inside_hand_penetration(obj_pts, out.vertices, vn, nearest) * 100.0
+        # Vertex normals only for the hand-inside test, refreshed with the nearest vertices (the
+        # hand turns little in between); held without gradient.
+        if refresh or vn is None:
+            with torch.no_grad():
+                vn = L.vertex_normals(out.vertices, out.faces)
+        assert nearest is not None
+        pene = (
+            pene
+            + G.inside_hand_penetration_allowed(obj_pts, out.vertices, vn, nearest, allow) * 100.0
+        )
         if need_fc:
             cp, cn, cs, _ = soft_part_contacts(per_part, obj_pts, obj_nrm)
             if step % cfg.fc_every == 0:
@@ -268,15 +291,21 @@ def optimise_candidates(
             )
         else:
             fc = fc_np = torch.zeros(bsz)
+        if cfg.w_oppose > 0:
+            oppose, _ = G.opposition_term(obj, out.vertices, sdf, out.parts, finger_mask)
+        else:
+            oppose = torch.zeros(bsz)
         thumb = _thumb_opposition(out.joints, types)
         prior_l = ((pose - prior) ** 2).sum(-1)
         selfp = L.self_penetration(out.joints, 0.007) * 1e4
         loss = (
             cfg.w_attract * attract
             + cfg.w_pene * pene
+            + cfg.w_cap * cap
             + cfg.w_fc * fc
             + cfg.w_palm_only * fc_np
             + cfg.w_thumb * thumb * 100.0
+            + cfg.w_oppose * oppose * 100.0
             + cfg.w_prior * prior_l
             + cfg.w_self_pene * selfp
         )
@@ -285,8 +314,9 @@ def optimise_candidates(
         with torch.no_grad():
             pose.copy_(torch.minimum(torch.maximum(pose, lo), hi))
         if history is not None:
-            terms = {"attract": attract, "pene": pene, "fc": fc, "fc_no_palm": fc_np,
-                     "thumb": thumb, "prior": prior_l, "self_pene": selfp, "total": loss}  # fmt: skip
+            terms = {"attract": attract, "pene": pene, "cap": cap, "fc": fc, "fc_no_palm": fc_np,
+                     "thumb": thumb, "oppose": oppose, "prior": prior_l, "self_pene": selfp,
+                     "total": loss}  # fmt: skip
             for k, v in terms.items():
                 history.setdefault(k, []).append(float(v.detach().mean()))
     return {"global_orient": go.detach(), "transl": tr.detach(), "hand_pose": pose.detach()}
@@ -302,14 +332,63 @@ def evaluate_candidates(
     g_unit: np.ndarray,
     cfg: SynthConfig,
 ) -> tuple[HandOutput, list[dict[str, Any]]]:
-    """Final hand, per candidate: energies, the QP part forces and the maps."""
+    """Final hand, per candidate: energies and the QP part forces (maps: ``assess.add_maps``)."""
     with torch.no_grad():
         out = layer(
             global_orient=params["global_orient"],
             hand_pose=pose_argument(layer, params["hand_pose"]),
             transl=params["transl"],
         )
-    return out, assess_hands(obj, out, g_unit, cfg)
+    return out, assess_hands(obj, out, g_unit, cfg, maps=False)
+
+
+def hold_checked_order(
+    obj: GraspObject,
+    out: HandOutput,
+    recs: list[dict[str, Any]],
+    order: list[int],
+    n: int,
+    g_unit: np.ndarray,
+    cfg: SynthConfig,
+) -> list[int]:
+    """Re-rank candidates (given best first by score) by a MuJoCo hold test (:mod:`.hold_check`).
+
+    Candidates are tested in score order, at most ``hold_check_max`` per returned grasp, stopping
+    once ``n`` have held under the request's gravity (and all six axis directions when
+    ``hold_check_six``). Tested ones come first: held before not held, then more of the six
+    directions held, then the score; untested ones follow in score order. Each record's energies
+    get ``hold_held``, ``hold_disp_cm``, ``hold_six_held`` (-1 untested) and ``hold_check_s``.
+    """
+    from forcegrasp.model.optimize.hold_check import hold_test
+
+    parts = [p for p in obj.convex_parts() if len(p.vertices) >= 4]
+    limit = min(len(order), max(n, n * cfg.hold_check_max))
+    tested: list[tuple[tuple[float, float, float], int]] = []
+    good = 0
+    for i in order[:limit]:
+        res = hold_test(
+            out.mesh(i), obj.mesh, parts, g_unit, duration_s=cfg.hold_check_s,
+            six=cfg.hold_check_six, gravity_mps2=cfg.gravity_mps2,
+        )  # fmt: skip
+        e = recs[i]["energies"]
+        e.update(
+            hold_held=float(res.held),
+            hold_disp_cm=float(min(res.displacement_cm, 1e3)),
+            hold_six_held=float(res.six_held if res.six_run else (0 if cfg.hold_check_six else -1)),
+            hold_check_s=float(res.seconds),
+        )
+        tested.append(((0.0 if res.held else 1.0, -float(res.six_held), e["score"]), i))
+        if res.held and (not cfg.hold_check_six or res.six_held == 6):
+            good += 1
+            if good >= n:
+                break
+    done = {i for _, i in tested}
+    for i in order:
+        if i not in done:
+            recs[i]["energies"].update(
+                hold_held=0.0, hold_disp_cm=float("nan"), hold_six_held=-1.0, hold_check_s=0.0
+            )
+    return [i for _, i in sorted(tested)] + [i for i in order if i not in done]
 
 
 def _keypoints(
@@ -395,7 +474,14 @@ def synthesize(
     params = {k: torch.cat([p[k] for p in params_all]) for k in params_all[0]}
     t1 = time.perf_counter()
     out, recs = evaluate_candidates(obj, layer, params, g_unit, cfg)
-    order = sorted(range(m), key=lambda i: (recs[i]["energies"]["score"], i))[:n]
+    order = sorted(range(m), key=lambda i: (recs[i]["energies"]["score"], i))
+    t_check = time.perf_counter()
+    if cfg.hold_check:
+        order = hold_checked_order(obj, out, recs, order, n, g_unit, cfg)
+    t_check = time.perf_counter() - t_check
+    order = order[:n]
+    for i in order:
+        add_maps(obj, out.vertices[i], out.parts, recs[i])
     sel = torch.tensor(order)
     with torch.no_grad():
         hand = layer(
@@ -429,7 +515,12 @@ def synthesize(
         hand=hand,
         grasps=grasps,
         candidates=m,
-        timings={"optimise_s": t1 - t0, "rank_s": t2 - t1, "total_s": t2 - t0},
+        timings={
+            "optimise_s": t1 - t0,
+            "rank_s": t2 - t1 - t_check,
+            "check_s": t_check,
+            "total_s": t2 - t0,
+        },
     )
 
 

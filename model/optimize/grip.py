@@ -1,0 +1,163 @@
+"""Terms of a grip as a hand grips: pad opposition and a controlled squeeze (batched torch).
+
+- Opposition: the thumb pad's contact and a finger pad's contact lie on opposite sides of the
+  object. With ``p_t, n_t`` the thumb pad's deepest vertex and the object's outward normal there,
+  and ``p_f, n_f`` the same for a finger pad, the direction ``u = (p_f - p_t) / |p_f - p_t|`` from
+  thumb to finger points into the object at the thumb (``u . -n_t`` near 1) and out of it at the
+  finger (``u . n_f`` near 1) when they oppose; on a tray (both pads under the object) both are
+  near 0. The term is ``relu(margin - (u . -n_t + u . n_f) / 2)`` for the best opposing finger
+  pad, with the normals held (no gradient through them), so it moves the contacts.
+- Squeeze: the squeezing parts are pulled to a depth ``d`` inside the surface (the per-part least
+  signed distance towards ``-d``), and their vertices are not penalised down to ``d``; the whole
+  hand is penalised past a hard cap.
+
+Normals are the object SDF's gradient (``obj.sdf``, a trilinear grid) by central differences.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from forcegrasp.model.hand.constants import FINGER_DISTAL_PART, NUM_PARTS
+from forcegrasp.model.optimize.preshapes import PRESHAPES
+
+THUMB_PAD = FINGER_DISTAL_PART["thumb"]
+FINGER_PADS: tuple[int, ...] = tuple(
+    FINGER_DISTAL_PART[f] for f in ("index", "middle", "ring", "pinky")
+)
+
+
+def sdf_normals(obj, points: torch.Tensor, h: float = 1e-3) -> torch.Tensor:
+    """(..., 3) unit outward normals of the object SDF at ``points`` (..., 3), no gradient."""
+    with torch.no_grad():
+        p = points.detach().reshape(-1, 3)
+        eye = torch.eye(3, dtype=p.dtype) * h
+        q = torch.cat([p[:, None] + eye[None], p[:, None] - eye[None]], dim=1).reshape(1, -1, 3)
+        v = obj.sdf(q).reshape(-1, 6)
+        g = v[:, :3] - v[:, 3:]
+        g = g / g.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    return g.reshape(points.shape)
+
+
+def part_deepest(
+    vertices: torch.Tensor, sdf: torch.Tensor, parts: torch.Tensor, part_ids: tuple[int, ...]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per part of ``part_ids``: its vertex of least signed distance.
+
+    Args:
+        vertices: (B, V, 3); sdf: (B, V); parts: (V,) long.
+
+    Returns:
+        points (B, P, 3) (differentiable in ``vertices``) and their signed distances (B, P).
+    """
+    pts, vals = [], []
+    for h in part_ids:
+        idx = torch.nonzero(parts == h).reshape(-1)
+        s = sdf[:, idx]
+        k = s.detach().argmin(dim=1)
+        vi = idx[k]
+        pts.append(vertices[torch.arange(vertices.shape[0]), vi])
+        vals.append(s[torch.arange(s.shape[0]), k])
+    return torch.stack(pts, dim=1), torch.stack(vals, dim=1)
+
+
+def opposition_masks(types: list[str]) -> torch.Tensor:
+    """(B, 4) which finger pads (index, middle, ring, pinky) may oppose the thumb, per grasp type:
+    the pre-shape's distal contact parts (all four for types that list none)."""
+    m = torch.zeros(len(types), len(FINGER_PADS), dtype=torch.bool)
+    for b, t in enumerate(types):
+        cp = set(PRESHAPES[t].contact_parts)
+        for k, h in enumerate(FINGER_PADS):
+            m[b, k] = h in cp
+        if not m[b].any():
+            m[b] = True
+    return m
+
+
+def opposition_term(
+    obj,
+    vertices: torch.Tensor,
+    sdf: torch.Tensor,
+    parts: torch.Tensor,
+    finger_mask: torch.Tensor,
+    margin: float = 0.7,
+    near_m: float = 0.01,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The opposition term (module docstring), (B,), and the opposition score (B,) in [-1, 1].
+
+    Only pads within ``near_m`` of the surface count (a far pad's nearest surface normal says
+    nothing about where it will touch; the attraction term brings it first); with none, the score
+    is -1 and the term a constant.
+
+    Args:
+        finger_mask: (B, 4) finger pads allowed to oppose (``opposition_masks``).
+    """
+    pts, vals = part_deepest(vertices, sdf, parts, (THUMB_PAD,) + FINGER_PADS)
+    near = vals.detach() < near_m
+    finger_mask = finger_mask & near[:, 1:] & near[:, :1]
+    nrm = sdf_normals(obj, pts)
+    pt, nt = pts[:, :1], nrm[:, :1]
+    pf, nf = pts[:, 1:], nrm[:, 1:]
+    u = pf - pt
+    u = u / u.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+    score = 0.5 * ((u * -nt).sum(-1) + (u * nf).sum(-1))  # (B, 4)
+    score = torch.where(finger_mask, score, torch.full_like(score, -1.0))
+    best = score.max(dim=1).values
+    return torch.relu(margin - best), best.detach()
+
+
+def squeeze_parts(types: list[str]) -> torch.Tensor:
+    """(B, 16) 1.0 for the parts that squeeze: the thumb pad, the pre-shape's finger pads, and the
+    palm where the pre-shape puts it in contact."""
+    w = torch.zeros(len(types), NUM_PARTS)
+    for b, t in enumerate(types):
+        cp = set(PRESHAPES[t].contact_parts)
+        w[b, THUMB_PAD] = 1.0
+        for h in FINGER_PADS + (0,):
+            if h in cp:
+                w[b, h] = 1.0
+    return w
+
+
+def allowed_depth(
+    parts: torch.Tensor, squeeze_w: torch.Tensor, depth_m: float, on: bool
+) -> torch.Tensor:
+    """(B, V) depth (metres) to which each hand vertex may sink unpenalised (0 before the squeeze)."""
+    if not on:
+        return torch.zeros(squeeze_w.shape[0], parts.shape[0])
+    return squeeze_w[:, parts] * depth_m
+
+
+def inside_hand_penetration_allowed(
+    obj_points: torch.Tensor,
+    vertices: torch.Tensor,
+    normals: torch.Tensor,
+    nearest: torch.Tensor,
+    allow_v: torch.Tensor,
+    max_depth_m: float = 0.01,
+) -> torch.Tensor:
+    """``losses.inside_hand_penetration`` with a per-vertex allowance (B, V) metres: an object point
+    inside the hand counts only by how much its depth exceeds its nearest vertex's allowance."""
+    bsz = vertices.shape[0]
+    idx = nearest[..., None].expand(-1, -1, 3)
+    v = torch.gather(vertices, 1, idx)
+    n = torch.gather(normals, 1, idx)
+    p = obj_points.to(vertices.dtype).expand(bsz, -1, -1)
+    diff = p - v
+    signed = (diff * n).sum(-1)
+    close = diff.norm(dim=-1) < max_depth_m
+    allow = torch.gather(allow_v, 1, nearest)
+    return (torch.relu(-signed - allow) * close).sum(-1)
+
+
+__all__ = [
+    "FINGER_PADS",
+    "THUMB_PAD",
+    "allowed_depth",
+    "inside_hand_penetration_allowed",
+    "opposition_masks",
+    "opposition_term",
+    "part_deepest",
+    "sdf_normals",
+    "squeeze_parts",
+]

@@ -1,0 +1,144 @@
+"""A short MuJoCo hold test of a static hand, used to rank synthesized candidates.
+
+The scene is the labelling one (``forcegrasp.model.labelling.scene.build_scene``: 16 static convex
+part hulls, the object free, 1 kg) with the evaluation's contact settings (friction 1, solref
+"0.02 1", the labelling solimp, margin 0, no joint damping, 1 ms step, multi-CCD), the same as
+``forcegrasp.model.evaluate.six_direction.eval_physics`` (restated here so a method does not import
+the evaluation suite). The object must stay within ``threshold_cm`` of its start for
+``duration_s`` under the request's gravity and, when ``six`` is set, under gravity along each of
++-x, +-y, +-z as well (the six-direction test of the evaluation: a ranking that uses it has seen the
+evaluation's own test, and a report must say so). A direction is stopped as soon as it fails.
+
+The evaluation's displacement metric stays PyBullet, a different simulator.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from forcegrasp.model.hand.types import HandMesh
+
+SIX = (
+    (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
+    (0.0, -1.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0),
+)  # fmt: skip
+
+
+def check_physics():
+    """The contact settings of the check (the evaluation's, see the module docstring)."""
+    from forcegrasp.model.labelling.scene import PhysicsParams
+
+    return PhysicsParams(
+        friction=(1.0, 0.5, 0.01),
+        timeconst_s=0.02,
+        dampratio=1.0,
+        solimp=(0.7, 0.95, 0.006, 0.5, 2.0),
+        margin_m=0.0,
+        timestep_s=0.001,
+        joint_damping=0.0,
+        mass_kg=1.0,
+        multiccd=True,
+    )
+
+
+@dataclass(frozen=True)
+class HoldResult:
+    """Outcome of one hold test.
+
+    Attributes:
+        held: the object stayed within the threshold under the request's gravity.
+        displacement_cm: largest displacement under the request's gravity, cm (inf on failure).
+        six_held: how many of the six axis directions held (0 when not run).
+        six_run: whether the six directions were run.
+        seconds: wall-clock seconds of the test.
+        reason: why the scene or the simulation failed, else None.
+    """
+
+    held: bool
+    displacement_cm: float
+    six_held: int = 0
+    six_run: bool = False
+    seconds: float = 0.0
+    reason: str | None = None
+    six_cm: tuple[float, ...] = field(default_factory=tuple)
+
+
+def hold_test(
+    hand: HandMesh,
+    object_mesh,
+    object_parts,
+    gravity_unit: np.ndarray,
+    duration_s: float = 1.0,
+    threshold_cm: float = 2.0,
+    six: bool = False,
+    chunk_steps: int = 100,
+    gravity_mps2: float = 9.81,
+) -> HoldResult:
+    """Hold ``object_mesh`` (canonical frame, CoM at the origin) in the static ``hand`` for
+    ``duration_s`` under ``gravity_unit`` (and the six axis directions when ``six``)."""
+    import time
+
+    import mujoco
+    from mujoco import rollout
+
+    from forcegrasp.model.labelling.scene import build_scene
+
+    t0 = time.perf_counter()
+    g = np.asarray(gravity_unit, dtype=np.float64)
+    g = g / np.linalg.norm(g)
+    try:
+        sc = build_scene(hand, object_mesh, object_parts, gravity_mps2 * g, check_physics())
+    except (ValueError, RuntimeError) as e:
+        return HoldResult(False, float("inf"), seconds=time.perf_counter() - t0, reason=str(e))
+    dirs = [g] + ([np.asarray(d) for d in SIX] if six else [])
+    models = []
+    for d in dirs:
+        m = copy.copy(sc.model)
+        m.opt.gravity[:] = gravity_mps2 * np.asarray(d)
+        models.append(m)
+    data = mujoco.MjData(sc.model)
+    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    s0 = np.zeros(mujoco.mj_stateSize(sc.model, spec))
+    mujoco.mj_getState(sc.model, data, s0, spec)
+    pos = slice(1 + sc.object_qpos_adr, 1 + sc.object_qpos_adr + 3)
+    x0 = s0[pos].copy()
+    n_steps = int(round(duration_s / float(sc.model.opt.timestep)))
+    peak = np.zeros(len(models))
+    state = np.repeat(s0[None], len(models), axis=0)
+    # Run the request's direction first; the six only if it held.
+    groups = [np.array([0])] + ([np.arange(1, len(models))] if six else [])
+    try:
+        for gi, alive in enumerate(groups):
+            if gi == 1 and peak[0] * 100.0 >= threshold_cm:
+                break
+            t = 0
+            while t < n_steps and alive.size:
+                n = min(chunk_steps, n_steps - t)
+                out, _ = rollout.rollout([models[i] for i in alive], data, state[alive], nstep=n)
+                disp = np.linalg.norm(out[:, :, pos] - x0, axis=-1)
+                if not np.isfinite(disp).all():
+                    raise FloatingPointError("non-finite object state")
+                peak[alive] = np.maximum(peak[alive], disp.max(axis=1))
+                state[alive] = out[:, -1]
+                t += n
+                alive = alive[peak[alive] * 100.0 < threshold_cm]
+    except Exception as e:  # mujoco raises plain errors for unstable simulations
+        return HoldResult(False, float("inf"), seconds=time.perf_counter() - t0, reason=str(e))
+    cm = peak * 100.0
+    held = bool(cm[0] < threshold_cm)
+    six_run = six and held
+    six_cm = tuple(float(x) for x in cm[1:]) if six_run else ()
+    return HoldResult(
+        held=held,
+        displacement_cm=float(cm[0]),
+        six_held=int(sum(x < threshold_cm for x in six_cm)),
+        six_run=six_run,
+        seconds=time.perf_counter() - t0,
+        six_cm=six_cm,
+    )
+
+
+__all__ = ["SIX", "HoldResult", "check_physics", "hold_test"]
