@@ -51,6 +51,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--render", type=Path, default=None, metavar="PNG",
                         help="also draw a contact sheet of the grasps to PNG")  # fmt: skip
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads (default: the server's policy, FORCEGRASP_TORCH_THREADS or 1)",
+    )
+
+
+def _threads(requested: int | None) -> int:
+    """The server's thread policy (``Settings.torch_threads``: ``FORCEGRASP_TORCH_THREADS``, 1 by
+    default), unless ``--threads`` says otherwise. Torch's own default (one thread per core) is
+    several times slower for these small batched problems on a shared machine."""
+    if requested is not None:
+        return max(1, requested)
+    from forcegrasp.service.settings import Settings
+
+    try:
+        return max(1, int(Settings.from_env().torch_threads))
+    except Exception:  # another FORCEGRASP_* variable is invalid: the server would refuse it too
+        return 1
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from forcegrasp.service import operations
     from forcegrasp.service.errors import ApiError
 
-    torch.set_num_threads(max(1, torch.get_num_threads()))
+    torch.set_num_threads(_threads(args.threads))
     try:
         hand_name = pipeline.use_hand(args.mano)
     except (OSError, ValueError) as e:
