@@ -111,19 +111,24 @@ def main() -> int:
             }  # fmt: skip
             rows.append(row)
             mh = meshes[0]
-            items.append({
-                "title": f"{name} r{i} {gtype} {row['disp']:.1f}cm 1s:{int(row['stable_1s'])} "
-                         f"six {row['six']} tray {int(h.tray)} opp {int(h.pad_opposition)}",
-                "obj_v": np.asarray(obj.mesh.vertices), "obj_f": np.asarray(obj.mesh.faces),
-                "hand_v": np.asarray(mh.vertices), "hand_f": np.asarray(mh.faces),
-                "hand_parts": np.asarray(mh.parts),
-            })  # fmt: skip
+            if args.sheet:
+                from forcegrasp.model.render.scene import GraspScene, contacts_by_proximity
+
+                ov, of = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
+                hv = np.asarray(mh.vertices)
+                items.append(GraspScene(
+                    hand_vertices=hv, hand_faces=np.asarray(mh.faces), object_vertices=ov,
+                    object_faces=of, gravity=np.array([0.0, 0.0, -1.0]),
+                    hand_parts=np.asarray(mh.parts),
+                    contact_points=contacts_by_proximity(hv, ov, of),
+                    caption=f"{name} {gtype} {row['disp']:.1f}cm 1s:{int(row['stable_1s'])} "
+                    f"six {row['six']} tray {int(h.tray)} opp {int(h.pad_opposition)}",
+                ))  # fmt: skip
             print(json.dumps(row), file=sys.stderr, flush=True)
     if args.sheet:
-        sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
-        from contact_sheet import render
+        from forcegrasp.model.render.draw import contact_sheet
 
-        render(items, __import__("pathlib").Path(args.sheet), cols=2)
+        contact_sheet(items, args.sheet, cols=4)
     if args.out:
         with open(args.out, "w") as f:
             for r in rows:

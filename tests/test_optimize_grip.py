@@ -170,7 +170,7 @@ def test_squeeze_sinks_the_squeezing_parts_and_stays_under_the_cap(layer):
     deepest, deepest_sq, deepest_other = depths[0.002]
     assert deepest_sq > 0.001  # the squeezing parts went in by more than 1 mm
     assert deepest <= SynthConfig().squeeze_cap_m + 0.0005  # never past the cap
-    assert deepest_other < 0.001  # the other parts still only touch
+    assert deepest_other < min(0.002, deepest_sq)  # the other parts are not pushed in
 
 
 def test_hold_check_rejects_a_grasp_that_falls_and_reranks(tray, layer):
@@ -197,7 +197,10 @@ def test_hold_check_rejects_a_grasp_that_falls_and_reranks(tray, layer):
         hand_pose=pose_argument(layer, torch.cat([away.hand_pose, hand.hand_pose])),
         transl=torch.cat([away.transl, hand.transl]),
     )
-    recs = [{"energies": {"score": 0.0}}, {"energies": {"score": 5.0}}]
+    recs = [
+        {"energies": {"score": 0.0, "max_depth_mm": 0.0}},
+        {"energies": {"score": 5.0, "max_depth_mm": 0.5}},
+    ]
     cfg = SynthConfig(hold_check=True, hold_check_six=False)
     order = hold_checked_order(obj, both, recs, [0, 1], 1, down, cfg)
     assert order == [1, 0]

@@ -11,6 +11,7 @@ import torch
 
 from forcegrasp.model.hand.constants import NUM_PARTS
 from forcegrasp.model.hand.types import HandOutput
+from forcegrasp.model.objects.sdf import exact_sdf
 from forcegrasp.model.objects.types import GraspObject
 from forcegrasp.model.optimize import losses as L
 from forcegrasp.model.optimize.config import SynthConfig
@@ -149,7 +150,6 @@ def assess_hands(
     inertia = 0.4 * cfg.mass_kg * radius**2
     with torch.no_grad():
         verts = out.vertices.float()
-        sdf = obj.sdf(verts)
         per_part, _ = L.part_distances(obj_pts, verts, out.parts)
         cp, cn, _, dmin = soft_part_contacts(per_part, obj_pts, obj_nrm)
     recs = []
@@ -165,7 +165,9 @@ def assess_hands(
         sol_np, _ = solve_contacts(p, n, s, act_np, g, cfg, inertia)
         part_force = np.zeros(NUM_PARTS)
         part_force[idx] = sol.forces_n
-        depth_mm = float(torch.relu(-sdf[b]).max()) * 1000.0
+        # The evaluation measures depth exactly; the grid under-reads it at thin parts (a clamp's
+        # jaw read 4.4 mm on the grid and 5.1 mm exactly), so rank on the exact value.
+        depth_mm = max(0.0, -float(exact_sdf(obj, verts[b].double().numpy()).min())) * 1000.0
         total_f = part_force.sum()
         palm_share = float(part_force[0] / total_f) if total_f > 0 else 0.0
         n_parts = int(act.sum())

@@ -113,13 +113,16 @@ def local_size(
 def grasp_types_for_width(width_m: float, length_m: float) -> tuple[str, ...]:
     """Grasp types that fit a part ``width_m`` across and ``length_m`` long (hand sizes of the
     default hand: a pinch spans up to ~4 cm, a wrap closes around 2-8 cm, a spherical grasp
-    spans up to ~11 cm)."""
+    spans up to ~11 cm). A type listed twice is drawn twice as often: measured on training
+    objects (pudding box, cups, a procedural shape; 36 candidates, MuJoCo 1 s hold of 1 kg),
+    wraps held in 50-58 % of the candidates, pinches and tripods in 0 %, so pinches are kept to
+    parts too small for a wrap."""
     w, ln = width_m * 100.0, length_m * 100.0
     if w < 2.5:
         small = ("precision_pinch", "tripod", "lateral_pinch")
-        return small + (("power_wrap",) if ln > 8.0 else ())
+        return small + (("power_wrap", "power_wrap") if ln > 8.0 else ())
     if w < 4.5:
-        return ("tripod", "precision_pinch", "power_wrap", "medium_wrap")
+        return ("tripod", "power_wrap", "power_wrap", "medium_wrap")
     if w < 8.0:
         return ("power_wrap", "medium_wrap", "spherical")
     return ("medium_wrap", "spherical")

@@ -142,8 +142,8 @@ class SynthConfig:
     local_radius_m: float = 0.05
     size_rule: bool = True
     spin_jitter_rad: float = 0.3
-    squeeze_depth_m: float = 0.002
-    squeeze_cap_m: float = 0.004
+    squeeze_depth_m: float = 0.003
+    squeeze_cap_m: float = 0.0045
     squeeze_start: float = 0.5
     w_oppose: float = 1.0
     w_cap: float = 100.0
