@@ -364,7 +364,7 @@ def hold_checked_order(
 
     parts = [p for p in obj.convex_parts() if len(p.vertices) >= 4]
     limit = min(len(order), max(n, n * cfg.hold_check_max))
-    tested: list[tuple[tuple[float, float, float], int]] = []
+    tested: list[tuple[tuple[float, ...], int]] = []
     good = 0
     for i in order[:limit]:
         res = hold_test(
