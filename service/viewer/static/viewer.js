@@ -312,8 +312,15 @@ function frameCamera(view, data, box) {
   const { THREE, camera, controls } = view;
   const up = new THREE.Vector3(...data.gravity).normalize().negate();
   const centre = box.getCenter(new THREE.Vector3());
-  const objCentre = view.objectMesh.geometry.boundingBox.getCenter(new THREE.Vector3());
-  const handCentre = view.handMesh.geometry.boundingBox.getCenter(new THREE.Vector3());
+  // the vertex means, as `forcegrasp render` takes them (its pictures and this view agree)
+  const mean = (mesh) => {
+    const a = mesh.geometry.attributes.position.array;
+    const m = new THREE.Vector3();
+    for (let k = 0; k < a.length; k += 3) m.x += a[k], m.y += a[k + 1], m.z += a[k + 2];
+    return m.multiplyScalar(3 / a.length);
+  };
+  const objCentre = mean(view.objectMesh);
+  const handCentre = mean(view.handMesh);
   // from the hand's side (as `forcegrasp render`'s first view): azimuth -25 deg, elevation 20 deg
   let front = handCentre.clone().sub(objCentre);
   front.addScaledVector(up, -front.dot(up));
