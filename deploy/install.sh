@@ -10,7 +10,9 @@
 #   PYTHON          interpreter that creates the venv (default python3)
 #   VENV_ARGS       extra `python -m venv` arguments (e.g. --system-site-packages)
 #   TORCH_SPEC      the torch requirement (default torch==2.13.0: the CPU wheel)
-#   PIP_ARGS        extra pip arguments (e.g. --no-cache-dir, an --index-url for CPU wheels)
+#   TORCH_PIP_ARGS  extra pip arguments of the torch step only (e.g. --index-url of torch's CPU
+#                   wheels, or --find-links DIR with the wheel in DIR)
+#   PIP_ARGS        extra pip arguments of both steps (e.g. --no-cache-dir, a PyPI mirror)
 #   EXTRAS          extras to install (default server)
 set -eu
 VENV=${1:?usage: install.sh VENV [SRC]}
@@ -25,7 +27,8 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 # torch first and alone: it decides which wheel (CPU) the rest is built against.
 # shellcheck disable=SC2086
-"$VENV/bin/python" -m pip install --disable-pip-version-check -q ${PIP_ARGS:-} "$TORCH_SPEC"
+"$VENV/bin/python" -m pip install --disable-pip-version-check -q ${PIP_ARGS:-} ${TORCH_PIP_ARGS:-} \
+  "$TORCH_SPEC"
 # A regular (non-editable) install: package data (the hand model) must travel inside the wheel.
 # shellcheck disable=SC2086
 "$VENV/bin/python" -m pip install --disable-pip-version-check -q ${PIP_ARGS:-} "$SRC[$EXTRAS]"
