@@ -15,6 +15,7 @@ import os
 import re
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import sysconfig
@@ -178,10 +179,14 @@ def test_install_script_and_entry_commands_in_a_clean_virtualenv(tmp_path: Path)
         assert r2.status_code == 200, r2.text
         assert len(r2.json()["grasps"]) == 1
         assert (data / "queue.db").exists() and (data / "jobs.db").exists()
+        # `docker stop`: SIGTERM, then a clean exit (uvicorn re-raises the signal after shutting down)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0, (tmp_path / "serve.log").read_text()[-3000:]
     finally:
-        proc.send_signal(2)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
         log.close()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 
@@ -91,6 +92,12 @@ def run(args: argparse.Namespace) -> int:
     from forcegrasp.service.app import create_app
     from forcegrasp.service.supervisor import WorkerPool
 
+    def _exit_on_sigterm(signum: int, frame: object) -> None:
+        raise SystemExit(0)
+
+    # SIGTERM (`docker stop`): uvicorn shuts down gracefully, then re-raises the signal; end through
+    # the `finally` below (local workers stopped) with status 0 instead of dying by it.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     pool = WorkerPool(settings, settings.workers)
     pool.start()
     print(
