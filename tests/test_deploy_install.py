@@ -104,7 +104,10 @@ def test_install_script_and_entry_commands_in_a_clean_virtualenv(tmp_path: Path)
             ).strip()
         )
         (site / "_forcegrasp_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCEGRASP_")}
+    # PYTHONPATH out too: the installed copy, not this checkout, must be the one imported
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith("FORCEGRASP_") and k != "PYTHONPATH"
+    }
     env["PYTHON"] = base_python
     t0 = time.time()
     src = copy_like_the_dockerfile(tmp_path / "src")
