@@ -125,7 +125,7 @@ def test_render_draws_force_colours_and_keypoints(tmp_path) -> None:
 
 def test_benchmark_contact_sheet(tmp_path) -> None:
     from forcegrasp.model.evaluate import benchmark as bm
-    from forcegrasp.model.render.sheets import benchmark_contact_sheet, pick_rows
+    from forcegrasp.model.render.sheets import benchmark_contact_sheet, benchmark_scenes, pick_rows
 
     res = bm.run_benchmark(
         "heuristic-wrap", objects=["061_foam_brick"], rotations=2, metrics=("displacement",),
@@ -138,3 +138,7 @@ def test_benchmark_contact_sheet(tmp_path) -> None:
     assert skin.sum() > 2000 and blue.sum() > 2000
     rows = [{"object": o, "hand_canonical": {"x": 1}} for o in "aabbbc"]
     assert [r["object"] for r in pick_rows(rows, 4)] == ["a", "b", "c", "a"]
+    with pytest.raises(ValueError, match="is for hand 'mano'"):
+        benchmark_scenes(
+            [{"object": "x", "rotation": np.eye(3), "hand_canonical": {"model": "mano"}}]
+        )

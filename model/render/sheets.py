@@ -71,8 +71,13 @@ def benchmark_scenes(
         layer = HandLayer.default()
     scenes = []
     for r in rows:
-        obj = load_object(str(r["object"]), np.asarray(r["rotation"], dtype=np.float64))
         h = r["hand_canonical"]
+        if h.get("model", layer.name) != layer.name:
+            raise ValueError(
+                f"row {r['object']} r{r.get('rotation_index')} is for hand {h['model']!r}; "
+                f"the hand layer is {layer.name!r}"
+            )
+        obj = load_object(str(r["object"]), np.asarray(r["rotation"], dtype=np.float64))
 
         def t(k: str, h: dict[str, Any] = h) -> torch.Tensor:
             return torch.as_tensor(np.asarray(h[k], dtype=np.float32))[None]
