@@ -60,6 +60,7 @@ OPERATIONS = [
     ("POST", "/v1/grasps"),
     ("POST", "/v1/stability"),
     ("POST", "/v1/labels"),
+    ("GET", "/v1/hand"),
     ("GET", "/v1/jobs"),
     ("GET", "/v1/jobs/{job_id}"),
     ("DELETE", "/v1/jobs/{job_id}"),
@@ -78,7 +79,7 @@ def test_every_operation_is_fuzzed(api_schema: schemathesis.BaseSchema) -> None:
 def test_api_never_fails_and_errors_keep_their_shape(
     api_schema: schemathesis.BaseSchema, method: str, path: str, mode: GenerationMode
 ) -> None:
-    if mode == GenerationMode.NEGATIVE and path in ("/v1/health", "/v1/ready"):
+    if mode == GenerationMode.NEGATIVE and path in ("/v1/health", "/v1/ready", "/v1/hand"):
         pytest.skip("no inputs to violate")
     op = api_schema[path][method]
     seen: dict[int, int] = {}
