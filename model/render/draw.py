@@ -228,6 +228,14 @@ def render_grasp(
     return _save(fig, out, dpi)
 
 
+def sheet_columns(n: int) -> int:
+    """Columns of a sheet of ``n`` panels: the fewest empty cells for a grid about 1.3 times as wide
+    as high (ties: the wider grid)."""
+    lo = max(1, math.ceil(math.sqrt(n)))
+    hi = max(lo, math.ceil(math.sqrt(n * 1.6)) + 1)
+    return min(n, min(range(lo, hi + 1), key=lambda c: (c * math.ceil(n / c) - n, -c)))
+
+
 def contact_sheet(
     scenes: Sequence[GraspScene],
     out: str | Path,
@@ -245,7 +253,7 @@ def contact_sheet(
         raise ValueError(f"{len(captions)} captions for {len(scenes)} grasps")
     plt = _pyplot()
     n = len(scenes)
-    cols = cols or min(n, max(1, math.ceil(math.sqrt(n * 1.6))))
+    cols = cols or sheet_columns(n)
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(
         rows, cols, figsize=(2.5 * cols + 0.9, 2.6 * rows + 0.4), squeeze=False
@@ -260,10 +268,10 @@ def contact_sheet(
         v = view or default_views(s, 1)[0]
         cap = captions[i] if captions is not None else s.caption
         draw_panel(ax, s, v, norm, cmap, kmax, label=cap, marker_scale=0.6)
-    _legend(fig, axes, scenes, norm, cmap, cmax, kmax)
-    if title:
+    if title:  # before the colour bar takes its share of the figure
         fig.suptitle(title, fontsize=11)
         fig.subplots_adjust(top=1.0 - 0.55 / fig.get_figheight())
+    _legend(fig, axes, scenes, norm, cmap, cmax, kmax)
     return _save(fig, out, dpi)
 
 

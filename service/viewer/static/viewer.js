@@ -229,6 +229,25 @@ function makeArrow(THREE, origin, dir, length, colour, radius) {
   return g;
 }
 
+let DOT = null;
+function dotTexture(THREE) {
+  // a round point sprite with a dark rim (points are squares without one)
+  if (DOT) return DOT;
+  const c = document.createElement("canvas");
+  c.width = c.height = 32;
+  const g = c.getContext("2d");
+  g.beginPath();
+  g.arc(16, 16, 14, 0, 2 * Math.PI);
+  g.fillStyle = "#ffffff";
+  g.fill();
+  g.lineWidth = 3;
+  g.strokeStyle = "#202020";
+  g.stroke();
+  DOT = new THREE.CanvasTexture(c);
+  DOT.colorSpace = THREE.SRGBColorSpace;
+  return DOT;
+}
+
 function onTop(obj, order) {
   obj.renderOrder = order;
   obj.traverse((o) => {
@@ -250,7 +269,7 @@ function showForces(view, data, i, size) {
     keep.sort((a, b) => maps.force[a] - maps.force[b]); // strongest drawn last, on top
     const pos = new Float32Array(keep.length * 3);
     const col = new Float32Array(keep.length * 3);
-    const fmax = data.contactMax || 1;
+    const fmax = grasp.contactMax || 1;
     const c = new THREE.Color();
     keep.forEach((k, j) => {
       pos.set(maps.points[k], 3 * j);
@@ -261,7 +280,7 @@ function showForces(view, data, i, size) {
     geo.setAttribute("position", new THREE.BufferAttribute(pos, 3));
     geo.setAttribute("color", new THREE.BufferAttribute(col, 3));
     const pts = new THREE.Points(geo, new THREE.PointsMaterial({
-      size: 7, sizeAttenuation: false, vertexColors: true,
+      size: 9, sizeAttenuation: false, vertexColors: true, map: dotTexture(THREE), alphaTest: 0.5,
     }));
     pts.name = "contacts";
     onTop(pts, 10);
@@ -269,7 +288,7 @@ function showForces(view, data, i, size) {
   }
   const kp = grasp.keypoints;
   if (kp && kp.points && kp.points.length) {
-    const kmax = data.keypointMax || 1;
+    const kmax = grasp.keypointMax || 1;
     kp.points.forEach((p, k) => {
       const f = kp.forces ? kp.forces[k] : 0;
       const ball = new THREE.Mesh(
@@ -389,23 +408,24 @@ function showDetails(data, i) {
   }
 }
 
-function showLegend(data) {
+function showLegend(grasp) {
+  // the colour bar and arrows are scaled per grasp (each its own largest force)
   const el = $("fg-legend");
-  const hasMaps = data.grasps.some((g) => g.maps && g.maps.points && g.maps.points.length);
-  const hasKp = data.grasps.some((g) => g.keypoints && g.keypoints.points && g.keypoints.points.length);
+  const hasMaps = grasp.maps && grasp.maps.points && grasp.maps.points.length;
+  const hasKp = grasp.keypoints && grasp.keypoints.points && grasp.keypoints.points.length;
   el.innerHTML = "";
   if (hasMaps) {
     const stops = PLASMA.map(([t, c]) => `rgb(${c.map((v) => Math.round(v * 255)).join(",")}) ${t * 100}%`);
     el.insertAdjacentHTML("beforeend",
       `<div>contact points: normal force</div><div class="bar" style="background:linear-gradient(to right,${stops.join(",")})"></div>` +
-      `<div class="ticks"><span>0</span><span>${fmt(data.contactMax, 2)} N</span></div>`);
+      `<div class="ticks"><span>0</span><span>${fmt(grasp.contactMax, 2)} N</span></div>`);
   } else {
-    el.insertAdjacentHTML("beforeend", "<div>no force map in these grasps</div>");
+    el.insertAdjacentHTML("beforeend", "<div>no force map in this grasp</div>");
   }
   if (hasKp) {
     el.insertAdjacentHTML("beforeend",
       `<div><span class="swatch" style="background:#fff;border:1px solid #000"></span> keypoints, ` +
-      `<span class="swatch" style="background:#b2182b"></span> their forces (longest ${fmt(data.keypointMax, 1)} N)</div>`);
+      `<span class="swatch" style="background:#b2182b"></span> their forces (longest ${fmt(grasp.keypointMax, 1)} N)</div>`);
   }
   el.insertAdjacentHTML("beforeend",
     `<div><span class="swatch" style="background:#eeb28c"></span> hand ` +
@@ -435,18 +455,19 @@ function prepare(hand, response, object) {
     }
     return { ...g, vertices: decode(g.mesh.vertices, g.mesh.dtype || "float32", V * 3) };
   });
-  let contactMax = 0, keypointMax = 0;
   for (const g of grasps) {
+    g.contactMax = 0;
+    g.keypointMax = 0;
     if (g.maps && g.maps.force) {
       g.maps.force.forEach((f, k) => {
-        if (g.maps.contact[k] >= CONTACT_THRESHOLD || f > 0) contactMax = Math.max(contactMax, f);
+        if (g.maps.contact[k] >= CONTACT_THRESHOLD || f > 0) g.contactMax = Math.max(g.contactMax, f);
       });
     }
-    if (g.keypoints && g.keypoints.forces) keypointMax = Math.max(keypointMax, ...g.keypoints.forces);
+    if (g.keypoints && g.keypoints.forces) g.keypointMax = Math.max(0, ...g.keypoints.forces);
   }
   return {
     hand: h, object: o, grasps, gravity: response.gravity, method: response.method,
-    contactMax, keypointMax, colourParts: false,
+    colourParts: false,
   };
 }
 
@@ -461,7 +482,6 @@ function present(view, data) {
     b.addEventListener("click", () => select(i));
     list.appendChild(b);
   });
-  showLegend(data);
   const select = (i) => {
     i = ((i % data.grasps.length) + data.grasps.length) % data.grasps.length;
     showHand(view, data, i);
@@ -473,6 +493,7 @@ function present(view, data) {
     showGravity(view, data, box, size);
     for (const b of list.children) b.classList.toggle("active", Number(b.dataset.index) === i);
     showDetails(data, i);
+    showLegend(data.grasps[i]);
     viewer.grasp = i;
     view.render();
   };
