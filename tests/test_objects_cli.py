@@ -44,8 +44,9 @@ def test_errors_exit_1_with_the_code(tmp_path, capsys) -> None:
     bad.write_bytes(b"\0" * 80 + (10**9).to_bytes(4, "little"))
     assert main(["object", str(bad), "--json"]) == 1
     captured = capsys.readouterr()
-    assert json.loads(captured.out)["error"]["code"] == "too_many_faces"
-    assert "too_many_faces" in captured.err
+    # 84 bytes whose header claims 1e9 triangles: not an STL (not a large one)
+    assert json.loads(captured.out)["error"]["code"] == "corrupt_mesh"
+    assert "corrupt_mesh" in captured.err
     assert main(["object", str(tmp_path / "missing.obj")]) == 1
     with pytest.raises(SystemExit):
         main(["object", str(bad), "--gravity", "1,2"])

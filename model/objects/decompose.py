@@ -15,6 +15,8 @@ Methods:
 Parts are computed in the body frame (metres, CoM at origin, no gravity rotation) and cached under
 ``sha256(content_hash, scale, method, parameters)``; every gravity direction of one mesh reuses them.
 Disk cache: ``$FORCEGRASP_DATA_DIR/convex`` or ``~/.cache/forcegrasp/convex`` (one ``.npz`` per key).
+In-memory cache: the ``MEMORY_CACHE_ENTRIES`` most recently used decompositions (least recently used
+dropped first), so a server that sees many different meshes stays within a bounded size.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import logging
 import os
 import tempfile
 import threading
+from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -47,7 +50,9 @@ VHACD_PARAMS: dict[str, Any] = {
 COACD_PARAMS: dict[str, Any] = {"threshold": 0.05}
 DECOMPOSE_VERSION = "1"
 
-_MEMORY: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+MEMORY_CACHE_ENTRIES = 32
+_MEMORY: OrderedDict[str, list[tuple[np.ndarray, np.ndarray]]] = OrderedDict()
+_MEMORY_LOCK = threading.Lock()
 _FD_LOCK = threading.Lock()
 
 
@@ -77,7 +82,7 @@ def convex_parts(obj: GraspObject, method: str = "vhacd", **params: Any) -> list
     memo = obj._cache.get("convex_" + key)
     if memo is not None:
         return memo
-    parts = _MEMORY.get(key)
+    parts = _memory_get(key)
     if parts is None:
         parts = _load_disk(key)
     if parts is None:
@@ -91,11 +96,27 @@ def convex_parts(obj: GraspObject, method: str = "vhacd", **params: Any) -> list
             hull = _hull(v)
             parts = [hull] if hull is not None else []
         _save_disk(key, parts)
-    _MEMORY[key] = parts
+    _memory_put(key, parts)
     rot = obj.body_rotation  # canonical = body @ rot (row vectors)
     out = [trimesh.Trimesh(pv @ rot, pf, process=False) for pv, pf in parts]
     obj._cache["convex_" + key] = out
     return out
+
+
+def _memory_get(key: str) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    with _MEMORY_LOCK:
+        parts = _MEMORY.get(key)
+        if parts is not None:
+            _MEMORY.move_to_end(key)
+        return parts
+
+
+def _memory_put(key: str, parts: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    with _MEMORY_LOCK:
+        _MEMORY[key] = parts
+        _MEMORY.move_to_end(key)
+        while len(_MEMORY) > MEMORY_CACHE_ENTRIES:
+            _MEMORY.popitem(last=False)
 
 
 def decomposition_key(obj: GraspObject, method: str, params: dict[str, Any]) -> str:

@@ -41,6 +41,18 @@ class CorruptMeshError(MeshError):
     http_status = 400
 
 
+class TruncatedMeshError(CorruptMeshError):
+    """The file ends before what its own header (or its last record) says it holds."""
+
+    code = "truncated_mesh"
+
+
+class FaceIndexError(CorruptMeshError):
+    """A face refers to a vertex the file does not have (index 0 in OBJ, past the end, ...)."""
+
+    code = "bad_face_index"
+
+
 class EmptyMeshError(MeshError):
     """The file parsed but holds no triangles."""
 
@@ -87,6 +99,8 @@ class InvalidGravityError(MeshError):
 ALL_ERRORS: tuple[type[MeshError], ...] = (
     UnknownFormatError,
     CorruptMeshError,
+    TruncatedMeshError,
+    FaceIndexError,
     EmptyMeshError,
     NonFiniteMeshError,
     ZeroAreaError,

@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import logging
 import os
 import re
 import struct
@@ -28,12 +29,17 @@ from typing import Any, BinaryIO
 import numpy as np
 import trimesh
 
+from forcegrasp.model.objects import readers
 from forcegrasp.model.objects.errors import (
     CorruptMeshError,
     EmptyMeshError,
+    FaceIndexError,
     TooManyFacesError,
+    TruncatedMeshError,
     UnknownFormatError,
 )
+
+log = logging.getLogger(__name__)
 
 FORMATS: tuple[str, ...] = ("obj", "stl", "ply", "off", "glb", "gltf")
 _EXTENSIONS = {f: f for f in FORMATS} | {"stl_ascii": "stl"}
@@ -98,6 +104,26 @@ def sniff_format(data: bytes) -> str | None:
     return None
 
 
+# Files that are plainly something else, named as a mesh by mistake.
+_FOREIGN_MAGIC: tuple[tuple[bytes, str], ...] = (
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"GIF8", "a GIF image"),
+    (b"%PDF", "a PDF document"),
+    (b"PK\x03\x04", "a ZIP archive"),
+    (b"\x1f\x8b", "a gzip archive"),
+    (b"\x7fELF", "an executable"),
+)
+
+
+def foreign_file(data: bytes) -> str | None:
+    """What a file that is plainly not a mesh is (``"a PNG image"``, ...), from its first bytes."""
+    for magic, what in _FOREIGN_MAGIC:
+        if data.startswith(magic):
+            return what
+    return None
+
+
 def read_source(
     source: str | os.PathLike[str] | bytes | bytearray | memoryview | BinaryIO,
     file_type: str | None,
@@ -146,6 +172,10 @@ def read_source(
     if not data.strip():
         raise EmptyMeshError("the mesh file is empty", n_bytes=len(data))
     ft = normalise_file_type(file_type) or sniff_format(data)
+    foreign = foreign_file(data)
+    if foreign is not None:
+        named = f" (given as {ft.upper()})" if ft else ""
+        raise UnknownFormatError(f"the file is {foreign}, not a mesh{named}", n_bytes=len(data))
     if ft is None:
         raise UnknownFormatError(
             "could not recognise the mesh format; pass file_type= one of " + ", ".join(FORMATS),
@@ -184,10 +214,7 @@ def check_header(data: bytes, file_type: str, max_faces: int, base_dir: Path | N
         doc, bin_len = _glb_json(data)
         _check_gltf(doc, bin_len, max_faces, base_dir)
     elif file_type == "gltf":
-        try:
-            doc = json.loads(data)
-        except (ValueError, UnicodeDecodeError) as e:
-            raise CorruptMeshError(f"glTF is not valid JSON: {e}") from None
+        doc = _json_doc(data, "glTF")
         _check_gltf(doc, None, max_faces, base_dir)
 
 
@@ -211,25 +238,39 @@ def _limit_vertices(n: int, max_faces: int, what: str) -> None:
 
 
 def _check_stl(data: bytes, max_faces: int) -> None:
-    if len(data) >= 84:
+    """Binary when the length matches the header count, ASCII when it reads as text facets; the
+    count is checked against the length *before* the face limit, so bytes that are not an STL are
+    called that, not a mesh too large."""
+    if readers.is_binary_stl(data):
         (n,) = struct.unpack_from("<I", data, 80)
-        if 84 + 50 * n == len(data):
-            _limit_faces(n, max_faces, "binary STL header")
-            return
-    if data.lstrip()[:5].lower() == b"solid" and b"facet" in data[:4096]:
+        _limit_faces(n, max_faces, "binary STL header")
+        return
+    head = data.lstrip()[:4096]
+    if head[:5].lower() == b"solid" and (b"facet" in head or b"endsolid" in head):
         _limit_faces(data.count(b"endfacet"), max_faces, "ASCII STL")
         return
     if len(data) < 84:
-        raise CorruptMeshError(f"STL of {len(data)} bytes is too short", n_bytes=len(data))
-    (n,) = struct.unpack_from("<I", data, 80)
-    _limit_faces(n, max_faces, "binary STL header")
-    if 84 + 50 * n > len(data):
         raise CorruptMeshError(
-            f"binary STL header declares {n} triangles ({84 + 50 * n} bytes) but the file has "
-            f"{len(data)} bytes",
+            f"not an STL file: {len(data)} bytes is shorter than a binary STL header (84 bytes) "
+            "and the text is not an ASCII STL ('solid', 'facet ...')",
+            n_bytes=len(data),
+        )
+    (n,) = struct.unpack_from("<I", data, 80)
+    need = 84 + 50 * n
+    whole = (len(data) - 84) // 50
+    if need > len(data) and n <= max_faces:
+        raise TruncatedMeshError(
+            f"binary STL header declares {n} triangles ({need} bytes) but the file has "
+            f"{len(data)} bytes ({whole} whole triangles): it is cut short",
             n_faces=int(n),
             n_bytes=len(data),
         )
+    raise CorruptMeshError(
+        f"not an STL file: the text is not an ASCII STL, and as a binary STL its header's "
+        f"count of {n} triangles needs {need} bytes where the file has {len(data)}",
+        n_faces=int(n),
+        n_bytes=len(data),
+    )
 
 
 _PLY_SIZES = {
@@ -282,8 +323,10 @@ def _check_ply(data: bytes, max_faces: int) -> None:
     else:  # ASCII: at least one digit and a separator per value
         need = sum(e[1] * 2 for e in elements)
     if need > body:
-        raise CorruptMeshError(
-            f"PLY header declares {counts} needing at least {need} bytes but the body has {body}",
+        declared = ", ".join(f"{c} {n}" for n, c in counts.items())
+        raise TruncatedMeshError(
+            f"PLY header declares {declared} elements, needing at least {need} bytes after the "
+            f"header, but the file has {body}: it is cut short",
             n_bytes=len(data),
         )
 
@@ -308,11 +351,32 @@ def _check_off(data: bytes, max_faces: int) -> None:
     _limit_vertices(nv, max_faces, "OFF header")
     need = 6 * nv + 8 * nf  # "0 0 0\n", "3 0 1 2\n"
     if need > len(data):
-        raise CorruptMeshError(
+        raise TruncatedMeshError(
             f"OFF header declares {nv} vertices and {nf} faces (at least {need} bytes) but the file "
-            f"has {len(data)} bytes",
+            f"has {len(data)} bytes: it is cut short",
             n_bytes=len(data),
         )
+
+
+def _json_doc(text: bytes, what: str) -> Any:
+    """The parsed JSON, or an error that says where (line, column) the text stops being JSON."""
+    try:
+        return json.loads(text)
+    except UnicodeDecodeError:
+        raise CorruptMeshError(f"{what} is not UTF-8 text") from None
+    except json.JSONDecodeError as e:
+        # An unterminated string runs to the end of the text: both mean the text stops early.
+        if len(text.rstrip()) - e.pos <= 1 or e.msg.startswith("Unterminated string"):
+            raise TruncatedMeshError(
+                f"{what} ends at line {e.lineno}, column {e.colno} before its JSON document "
+                "does: the file is cut short",
+                line=e.lineno,
+            ) from None
+        raise CorruptMeshError(
+            f"{what} is not valid JSON at line {e.lineno}, column {e.colno} ({e.msg.lower()})",
+            line=e.lineno,
+            column=e.colno,
+        ) from None
 
 
 def _glb_json(data: bytes) -> tuple[dict[str, Any], int]:
@@ -324,17 +388,14 @@ def _glb_json(data: bytes) -> tuple[dict[str, Any], int]:
     if version != 2:
         raise CorruptMeshError(f"GLB version {version} is not supported (only glTF 2.0)")
     if length > len(data):
-        raise CorruptMeshError(
-            f"GLB header declares {length} bytes but the file has {len(data)}",
+        raise TruncatedMeshError(
+            f"GLB header declares {length} bytes but the file has {len(data)}: it is cut short",
             n_bytes=len(data),
         )
     jlen, jtype = struct.unpack_from("<II", data, 12)
     if jtype != 0x4E4F534A or 20 + jlen > length:
         raise CorruptMeshError("GLB first chunk is not a JSON chunk within the file")
-    try:
-        doc = json.loads(data[20 : 20 + jlen])
-    except (ValueError, UnicodeDecodeError) as e:
-        raise CorruptMeshError(f"GLB JSON chunk is not valid JSON: {e}") from None
+    doc = _json_doc(data[20 : 20 + jlen], "GLB JSON chunk")
     bin_len = 0
     off = 20 + jlen
     off += (-off) % 4
@@ -342,7 +403,7 @@ def _glb_json(data: bytes) -> tuple[dict[str, Any], int]:
         blen, btype = struct.unpack_from("<II", data, off)
         if btype == 0x004E4942:
             if off + 8 + blen > length:
-                raise CorruptMeshError(
+                raise TruncatedMeshError(
                     f"GLB binary chunk declares {blen} bytes past the end of the file"
                 )
             bin_len = blen
@@ -359,6 +420,41 @@ def _int(x: Any, what: str) -> int:
     if isinstance(x, bool) or not isinstance(x, int) or x < 0:
         raise CorruptMeshError(f"glTF {what} is not a non-negative integer: {x!r}")
     return x
+
+
+# Accessors without a bufferView are zero-filled by readers: allowed up to this many times the
+# bytes of the file's buffers (plus 1 MiB), so a small file cannot make the reader allocate much.
+UNBACKED_ACCESSOR_FACTOR = 4
+
+
+def _check_sparse(
+    sparse: Any, i: int, count: int, elem_bytes: int, views: list[Any], view_len: list[int]
+) -> None:
+    """A sparse accessor's own count and its indices / values views against real sizes."""
+    n = _int(sparse.get("count", 0), f"accessors[{i}].sparse.count")
+    if n > count:
+        raise CorruptMeshError(
+            f"glTF accessor {i} is sparse with {n} values, more than its {count} elements"
+        )
+    for part, size in (("indices", None), ("values", elem_bytes)):
+        sub = sparse.get(part)
+        if n == 0 and sub is None:
+            continue
+        if not isinstance(sub, dict):
+            raise CorruptMeshError(f"glTF accessor {i} is sparse without {part}")
+        vi = _int(sub.get("bufferView", -1), f"accessors[{i}].sparse.{part}.bufferView")
+        if vi >= len(view_len):
+            raise CorruptMeshError(f"glTF accessor {i} sparse {part} refer to a missing bufferView")
+        if size is None:
+            size = _GLTF_COMPONENT.get(int(sub.get("componentType") or 0), 0)
+            if size == 0:
+                raise CorruptMeshError(f"glTF accessor {i} sparse indices have an unknown type")
+        off = _int(sub.get("byteOffset", 0), f"accessors[{i}].sparse.{part}.byteOffset")
+        if off + n * size > view_len[vi]:
+            raise CorruptMeshError(
+                f"glTF accessor {i} sparse {part} declare {n} entries ({n * size} bytes) but "
+                f"their bufferView has {view_len[vi]}"
+            )
 
 
 def _check_gltf(doc: Any, bin_len: int | None, max_faces: int, base_dir: Path | None) -> None:
@@ -406,12 +502,18 @@ def _check_gltf(doc: Any, bin_len: int | None, max_faces: int, base_dir: Path | 
             view_len.append(n)
         accessors = doc.get("accessors", [])
         acc_count: list[int] = []
+        unbacked = 0  # bytes of accessors a reader fills with zeros (no bufferView)
         for i, a in enumerate(accessors):
             count = _int(a.get("count", 0), f"accessors[{i}].count")
             comp = _GLTF_COMPONENT.get(a.get("componentType"))
             ncomp = _GLTF_TYPE.get(a.get("type"))
             if comp is None or ncomp is None:
                 raise CorruptMeshError(f"glTF accessor {i} has an unknown component type")
+            # Every declared count is untrusted, referenced or not, sparse or not: first against
+            # the bytes that back it (a count the file cannot hold is a corrupt file), then
+            # against the face limit (below).
+            if "sparse" in a:
+                _check_sparse(a["sparse"], i, count, comp * ncomp, views, view_len)
             if "bufferView" in a:
                 vi = _int(a["bufferView"], f"accessors[{i}].bufferView")
                 if vi >= len(view_len):
@@ -425,10 +527,20 @@ def _check_gltf(doc: Any, bin_len: int | None, max_faces: int, base_dir: Path | 
                         f"bufferView has {view_len[vi]}",
                         declared=count,
                     )
-            elif count > 0 and "sparse" not in a:
-                # Zero-filled accessor without data: allowed by glTF but it would be allocated.
-                _limit_vertices(count, max_faces, f"glTF accessor {i} without data")
+            else:  # zero-filled (then perhaps sparse-patched): allowed, but it is allocated
+                unbacked += count * comp * ncomp
             acc_count.append(count)
+        budget = UNBACKED_ACCESSOR_FACTOR * sum(sizes) + (1 << 20)
+        if unbacked > budget:
+            raise CorruptMeshError(
+                f"glTF accessors without a bufferView declare {unbacked} bytes of zero-filled "
+                f"data, more than {UNBACKED_ACCESSOR_FACTOR} x the {sum(sizes)} bytes of its "
+                "buffers (plus 1 MiB): the counts do not describe this file",
+                declared_bytes=unbacked,
+                buffer_bytes=sum(sizes),
+            )
+        for i, count in enumerate(acc_count):
+            _limit_vertices(count, max_faces, f"glTF accessor {i}")
 
         def tris(mesh_index: int) -> tuple[int, int]:
             meshes = doc.get("meshes", [])
@@ -463,8 +575,29 @@ def _check_gltf(doc: Any, bin_len: int | None, max_faces: int, base_dir: Path | 
 # Parsing
 
 
+_READERS = {
+    "obj": readers.read_obj,
+    "off": readers.read_off,
+    "ply": readers.read_ply,
+    "stl": readers.read_stl,
+}
+
+
 def parse(data: bytes, file_type: str, path: Path | None, name: str) -> RawMesh:
-    """Parse checked bytes into a :class:`RawMesh` (scenes merged, node transforms applied)."""
+    """Parse checked bytes into a :class:`RawMesh` (scenes merged, node transforms applied).
+
+    OBJ, OFF, PLY and STL are read by the strict readers of ``readers`` (errors name the line,
+    element and index); GLB and glTF by trimesh, after ``check_header`` has checked every buffer,
+    view and accessor against the real sizes. A parser's own exception text is logged, never
+    returned: it speaks of the parser's arrays, not of the file.
+    """
+    reader = _READERS.get(file_type)
+    if reader is not None:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            v, f = reader(data)
+        vertices, faces = _checked_arrays(v, f)
+        return RawMesh(vertices, faces, file_type, name)
     try:
         # Malformed input makes numpy warn inside the parsers; the checks below judge the result.
         with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -473,7 +606,11 @@ def parse(data: bytes, file_type: str, path: Path | None, name: str) -> RawMesh:
     except MemoryError:
         raise
     except Exception as e:  # every parser failure is a corrupt file to the caller
-        raise CorruptMeshError(f"could not parse the file as {file_type.upper()}: {e}") from None
+        log.info("%s parser failed: %s: %s", file_type, type(e).__name__, e)
+        raise CorruptMeshError(
+            f"the {file_type.upper()} file could not be read: its JSON, buffers and accessors do "
+            "not describe a triangle mesh"
+        ) from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise EmptyMeshError(f"the {file_type.upper()} file holds no triangle mesh")
     vertices, faces = _checked_arrays(loaded.vertices, loaded.faces)
@@ -491,18 +628,24 @@ def _checked_arrays(vertices: Any, faces: Any) -> tuple[np.ndarray, np.ndarray]:
     try:
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
-    except (TypeError, ValueError, OverflowError) as e:
-        raise CorruptMeshError(f"vertex or face data is not numeric: {e}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise CorruptMeshError("vertex or face data is not numeric") from None
     if v.size == 0:
         v = v.reshape(0, 3)
     if f.size == 0:
         f = f.reshape(0, 3)
     if v.ndim != 2 or v.shape[1] != 3:
-        raise CorruptMeshError(f"vertices must have 3 coordinates, got shape {v.shape}")
+        raise CorruptMeshError(f"vertices must have 3 coordinates, got {v.shape[-1]}")
     if f.ndim != 2 or f.shape[1] != 3:
-        raise CorruptMeshError(f"faces must be triangles, got shape {f.shape}")
+        raise CorruptMeshError(f"faces must be triangles, got {f.shape[-1]} vertices per face")
     if f.size and (f.min() < 0 or f.max() >= len(v)):
-        raise CorruptMeshError("face indices refer to vertices that do not exist")
+        bad = int(np.flatnonzero(((f < 0) | (f >= len(v))).any(axis=1))[0])
+        raise FaceIndexError(
+            f"face {bad + 1} refers to a vertex that does not exist (the mesh has {len(v)} "
+            "vertices)",
+            face=bad + 1,
+            n_vertices=len(v),
+        )
     return v, f
 
 

@@ -3,7 +3,8 @@
 Steps, in order, all with tolerances *relative* to the mesh size (so the result does not depend on
 whether the file is in metres or millimetres):
 
-1. drop unreferenced vertices, merge coincident vertices (within 1e-8 of the bounding-box diagonal);
+1. drop unreferenced vertices (counted: many of them in a file that is not cut mid-line still
+   hint at a face list cut short), merge coincident vertices (within 1e-8 of the bounding-box diagonal);
 2. drop degenerate faces (repeated vertex, or zero area) and duplicate faces (same three vertices,
    either winding: a face and its reverse twin form a zero-volume sliver);
 3. drop stray components: edge-connected pieces holding less than 0.1 % of the surface area (the
@@ -33,6 +34,7 @@ HOLE_DIAMETER_FRACTION = 0.25
 class RepairReport:
     """What :func:`repair_mesh` changed (counts) and the result's closedness."""
 
+    unreferenced_vertices: int = 0
     merged_vertices: int = 0
     degenerate_faces: int = 0
     duplicate_faces: int = 0
@@ -65,7 +67,7 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[trimesh.Trimes
     n_ref = len(mesh.vertices)
     mesh.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=8)
     report.merged_vertices = n_ref - len(mesh.vertices)
-    del n_before
+    report.unreferenced_vertices = n_before - n_ref
 
     f = np.asarray(mesh.faces)
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])

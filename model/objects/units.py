@@ -45,6 +45,12 @@ def decide_units(largest_extent: float, units: str) -> tuple[str, float]:
     return detected, UNIT_SCALES[detected]
 
 
+def length_text(metres: float) -> str:
+    """A length for a message, in cm with three significant digits, so that 1.2e-06 m reads
+    ``"0.00012 cm"`` rather than ``"0.00 cm"``."""
+    return f"{metres * 100:.3g} cm"
+
+
 def check_graspable(
     largest_extent_m: float,
     units_detected: str,
@@ -61,9 +67,9 @@ def check_graspable(
         if other != units_detected:
             alt = largest_extent_m / UNIT_SCALES[units_detected] * s
             if lo <= alt <= hi:
-                hint = f"; read as {other} it would be {alt * 100:.1f} cm: pass units={other!r}"
+                hint = f"; read as {other} it would be {length_text(alt)}: pass units={other!r}"
     raise UngraspableSizeError(
-        f"largest dimension {largest_extent_m * 100:.2f} cm (units {how}: {units_detected}) is "
+        f"largest dimension {length_text(largest_extent_m)} (units {how}: {units_detected}) is "
         f"outside the graspable range {lo * 100:.0f}-{hi * 100:.0f} cm{hint}",
         largest_extent_m=largest_extent_m,
         units_detected=units_detected,
