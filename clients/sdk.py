@@ -197,8 +197,15 @@ _RESULT_MODELS: dict[str, type[BaseModel]] = {
 class Job:
     """A queued job on the server. ``wait`` polls until it ends and returns its typed result."""
 
-    def __init__(self, client: Client, job_id: str, record: api.Job | None = None) -> None:
+    def __init__(
+        self,
+        client: Client,
+        job_id: str,
+        record: api.Job | None = None,
+        submitted: str | None = None,
+    ) -> None:
         self.client, self.id, self.record = client, job_id, record
+        self.submitted = submitted  # the status the server gave when it accepted the job
 
     def refresh(self) -> api.Job:
         self.record = self.client.job(self.id)
@@ -231,8 +238,19 @@ class Job:
             time.sleep(poll_s)
 
     def __repr__(self) -> str:
-        s = self.record.status.value if self.record else "?"
-        return f"Job({self.id!r}, {s})"
+        return _job_repr("Job", self.id, self.record, self.submitted)
+
+
+def _job_repr(kind: str, job_id: str, record: api.Job | None, submitted: str | None) -> str:
+    """``Job('id', running 40%)`` from the last record; before any, what the 202 said."""
+    if record is not None:
+        s = record.status.value
+        if s == "running":
+            s += f" {record.progress:.0%}"
+        return f"{kind}({job_id!r}, {s})"
+    if submitted:
+        return f"{kind}({job_id!r}, {submitted} when submitted)"
+    return f"{kind}({job_id!r}, status not fetched yet)"
 
 
 class _Waiting:
@@ -361,7 +379,7 @@ class Client:
         resp = self._request("POST", "/v1/grasps", **_multipart(mesh, format, params))
         body = _decode(resp)
         if resp.status_code == 202:
-            job = Job(self, body["job_id"])
+            job = Job(self, body["job_id"], submitted=body.get("status"))
             return job.wait(progress=progress) if wait else job  # type: ignore[return-value]
         res = api.GenerateResponse.model_validate(body)
         if _has_meshes(res):
@@ -401,7 +419,7 @@ class Client:
         """Queue force labelling of ``hands`` on ``mesh``; ``.wait()`` gives a ``LabelResult``."""
         params = _hands_params(gravity, units, hands)
         body = self._json("POST", "/v1/labels", **_multipart(mesh, format, params))
-        return Job(self, body["job_id"])
+        return Job(self, body["job_id"], submitted=body.get("status"))
 
     # ---- jobs
     def job(self, job_id: str) -> api.Job:
@@ -432,8 +450,18 @@ def _safe_json(resp: httpx.Response) -> Any:
 class AsyncJob:
     """``Job`` for ``AsyncClient``: ``await job.wait(progress=...)``."""
 
-    def __init__(self, client: AsyncClient, job_id: str, record: api.Job | None = None) -> None:
+    def __init__(
+        self,
+        client: AsyncClient,
+        job_id: str,
+        record: api.Job | None = None,
+        submitted: str | None = None,
+    ) -> None:
         self.client, self.id, self.record = client, job_id, record
+        self.submitted = submitted  # the status the server gave when it accepted the job
+
+    def __repr__(self) -> str:
+        return _job_repr("AsyncJob", self.id, self.record, self.submitted)
 
     async def refresh(self) -> api.Job:
         self.record = await self.client.job(self.id)
@@ -531,7 +559,7 @@ class AsyncClient:
         resp = await self._request("POST", "/v1/grasps", **_multipart(mesh, format, params))
         body = _decode(resp)
         if resp.status_code == 202:
-            job = AsyncJob(self, body["job_id"])
+            job = AsyncJob(self, body["job_id"], submitted=body.get("status"))
             return await job.wait(progress=progress) if wait else job  # type: ignore[return-value]
         res = api.GenerateResponse.model_validate(body)
         if _has_meshes(res):
@@ -568,7 +596,7 @@ class AsyncClient:
     ) -> AsyncJob:
         params = _hands_params(gravity, units, hands)
         body = await self._json("POST", "/v1/labels", **_multipart(mesh, format, params))
-        return AsyncJob(self, body["job_id"])
+        return AsyncJob(self, body["job_id"], submitted=body.get("status"))
 
     async def job(self, job_id: str) -> api.Job:
         return api.Job.model_validate(await self._json("GET", f"/v1/jobs/{job_id}"))

@@ -169,6 +169,17 @@ class ObjectInfo(BaseModel):
     face_count: int
     content_hash: str
     gravity: list[float] = Field(..., description="(3,) unit gravity in the caller's frame")
+    watertight: bool | None = Field(
+        None, description="whether the repaired mesh is closed and consistently wound"
+    )
+    face_count_input: int | None = Field(None, description="triangles in the file, before repair")
+    repairs: dict[str, int | bool] = Field(
+        default_factory=dict,
+        description="what the loader repaired, as counts: unreferenced_vertices (many of them "
+        "hint at a file cut short), merged_vertices, degenerate_faces, duplicate_faces "
+        "(sliver pairs), stray_components, stray_faces, holes_filled, holes_left, "
+        "winding_flipped, components",
+    )
 
 
 class Keypoints(BaseModel):
@@ -332,7 +343,14 @@ class Grasp(BaseModel):
         return meshfiles.write_ply(path, parts)
 
 
+LENGTHS_RULE = (
+    "every length is in metres, in the mesh file's frame (its axes and origin): a millimetre "
+    "file's coordinates are divided by 1000 (object.scale_applied)"
+)
+
+
 class GenerateResponse(BaseModel):
+    units: Literal["m"] = Field(default="m", description=LENGTHS_RULE)
     method: str
     gravity: list[float] = Field(..., description="(3,) unit gravity in the caller's frame")
     object: ObjectInfo

@@ -321,14 +321,22 @@ def generate(
         return_maps: include the per-point maps (when the method produces them).
         score: run ``score_hands`` on every grasp.
         return_mesh: fill each grasp's ``vertices`` (V, 3), caller's frame, metres.
-        progress: called with a fraction in [0, 1].
+        progress: called with a fraction in [0, 1] as the work goes (per optimisation step for
+            ``physics``; the synthesis takes [0, 0.9] when ``score``, the scores the rest). An
+            exception it raises stops the generation.
     """
     if n < 1:
         raise ValueError("n must be >= 1")
     t0 = time.perf_counter()
     m = get_method(method)
     g = canonical_gravity(obj, gravity)
-    canon = m.synthesize(obj, n, g, seed, progress)
+    syn_progress = progress
+    if progress is not None and score:
+
+        def syn_progress(f: float, p: Progress = progress) -> None:
+            p(0.9 * f)
+
+    canon = m.synthesize(obj, n, g, seed, syn_progress)
     t_syn = time.perf_counter() - t0
     layer = hand_layer()
     hands = _transform_hand(layer, canon.hand, np.asarray(obj.to_input))
@@ -362,6 +370,8 @@ def generate(
             gr.scores = s
             gr.timings["score_s"] = t_score / n
         timings["score_s"] = t_score
+    if progress is not None:
+        progress(1.0)
     timings["total_s"] = time.perf_counter() - t0
     r = np.asarray(obj.to_input, dtype=np.float64)[:3, :3]
     return GenerationResult(

@@ -69,6 +69,9 @@ def object_info(obj: Any) -> api.ObjectInfo:
         face_count=len(obj.mesh.faces),
         content_hash=str(obj.content_hash),
         gravity=_lists(g / np.linalg.norm(g)),
+        watertight=bool(obj.watertight),
+        face_count_input=int(obj.faces_input),
+        repairs={k: v for k, v in obj.repairs.items() if k != "watertight"},
     )
 
 

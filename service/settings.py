@@ -10,7 +10,7 @@ Every variable (defaults in brackets):
 - ``FORCEGRASP_API_KEYS`` [unset]: comma-separated keys; when set every route but ``/v1/health``
   needs ``Authorization: Bearer KEY`` or ``X-API-Key: KEY``.
 - ``FORCEGRASP_MAX_UPLOAD_MB`` [50]: request body limit, enforced while the body streams in.
-- ``FORCEGRASP_MAX_FACES`` [500000]: meshes with more faces are refused (``mesh_too_large``).
+- ``FORCEGRASP_MAX_FACES`` [500000]: meshes with more faces are refused (``too_many_faces``, 413).
 - ``FORCEGRASP_SYNC_MAX_N`` [8]: ``POST /v1/grasps`` with a larger ``n`` is queued (202).
 - ``FORCEGRASP_SYNC_CONCURRENCY`` [1]: synchronous requests computed at once by the API process.
 - ``FORCEGRASP_SYNC_BACKLOG`` [8]: synchronous requests allowed to wait; beyond it: 429.

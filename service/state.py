@@ -12,6 +12,7 @@ import anyio
 from starlette.requests import Request
 
 from forcegrasp.service.errors import ApiError
+from forcegrasp.service.memory import collect_request_garbage, freeze_startup_heap
 from forcegrasp.service.queue import Queue
 from forcegrasp.service.settings import Settings
 
@@ -49,11 +50,15 @@ class ServiceState:
             self.methods = {m: why for m in self.methods}
             self.capabilities = {k: why for k in self.capabilities}
         finally:
+            freeze_startup_heap()  # see service.memory: keeps full collections cheap
             self.models_loaded.set()
         log.info("methods: %s", self.methods)
 
     async def run_sync(self, fn: Callable[[], Any]) -> Any:
-        """Run CPU work in a thread, at most ``sync_concurrency`` at once; 429 past the backlog."""
+        """Run CPU work in a thread, at most ``sync_concurrency`` at once; 429 past the backlog.
+
+        The request's garbage (meshes in reference cycles, see ``service.memory``) is collected
+        in the same thread before it is given back."""
         s = self.settings
         if self.in_flight >= s.sync_concurrency + s.sync_backlog:
             raise ApiError(
@@ -64,7 +69,7 @@ class ServiceState:
             )
         self.in_flight += 1
         try:
-            return await anyio.to_thread.run_sync(fn, limiter=self.limiter)
+            return await anyio.to_thread.run_sync(_collected(fn), limiter=self.limiter)
         finally:
             self.in_flight -= 1
 
@@ -88,6 +93,16 @@ class ServiceState:
             raise ApiError(422, "unknown_method", f"no method {name[:64]!r} here; served: {served}")
         if state != "loaded":
             raise ApiError(503, "method_unavailable", f"method {name!r} is {state}")
+
+
+def _collected(fn: Callable[[], Any]) -> Callable[[], Any]:
+    def run() -> Any:
+        try:
+            return fn()
+        finally:
+            collect_request_garbage()
+
+    return run
 
 
 def service_state(request: Request) -> ServiceState:

@@ -12,6 +12,7 @@ import logging
 import os
 import socket
 import threading
+import time
 import traceback
 import uuid
 from typing import Any
@@ -20,10 +21,14 @@ from forcegrasp import api
 from forcegrasp.service import operations
 from forcegrasp.service.errors import ApiError
 from forcegrasp.service.jobs import CANCELLED, FAILED, RUNNING, SUCCEEDED, reap
+from forcegrasp.service.memory import collect_request_garbage, freeze_startup_heap
 from forcegrasp.service.queue import Queue
 from forcegrasp.service.settings import Settings
 
 log = logging.getLogger("forcegrasp.worker")
+
+# How often a running job's progress is written (and its cancel looked for), in seconds.
+PROGRESS_WRITE_S = 0.5
 
 _RUNTIME: WorkerRuntime | None = None
 
@@ -49,6 +54,7 @@ class WorkerRuntime:
         self.methods = pipeline.load_methods(list(self.settings.methods))
         for name, state in self.methods.items():
             log.info("method %s: %s", name, state)
+        freeze_startup_heap()  # see service.memory
 
 
 def install_runtime(rt: WorkerRuntime) -> None:
@@ -106,10 +112,25 @@ def execute_job(job_id: str) -> None:
     hb = _Heartbeat(rt, job_id)
     hb.start()
 
+    last_beat = [time.monotonic()]
+
     def progress(f: float) -> None:
+        """Called by the pipeline as the work goes (per optimisation step for physics): records
+        the share done and, at most every ``PROGRESS_WRITE_S``, writes it and renews the lease
+        from this thread, so that a cancel is seen within that period, not the heartbeat's."""
+        hb.progress = min(1.0, max(0.0, float(f)))
         if hb.lost.is_set():
             raise JobAborted("the job was cancelled or its lease expired")
-        hb.progress = min(1.0, max(0.0, float(f)))
+        now = time.monotonic()
+        if now - last_beat[0] < PROGRESS_WRITE_S:
+            return
+        last_beat[0] = now
+        try:
+            hb.beat()
+        except Exception:  # a store hiccup: the heartbeat thread tries again
+            log.warning("progress write of job %s failed", job_id, exc_info=True)
+        if hb.lost.is_set():
+            raise JobAborted("the job was cancelled or its lease expired")
 
     status, result, error = FAILED, None, None
     try:
@@ -127,6 +148,7 @@ def execute_job(job_id: str) -> None:
         error = {"code": "internal_error", "message": f"{type(e).__name__}: {e}"}
     finally:
         hb.stop.set()
+        collect_request_garbage()
     if status == CANCELLED:
         return  # the record already says cancelled (or was re-queued by the reaper)
     if not store.finish(job_id, rt.worker_id, status, result=result, error=error):

@@ -12,11 +12,24 @@ import json
 import sys
 from pathlib import Path
 
+GRASPS_FORMAT = (
+    'The grasps file is JSON: {"grasps": [{"hand": {"model": "anny-open-right" (the hand the '
+    'grasps were made on), "global_orient": [3 floats, axis-angle radians], "hand_pose": [45 '
+    'floats, 15 joints x axis-angle radians], "betas": [10 floats, optional], "transl": [3 '
+    'floats, metres]}}, ...], "gravity": [gx, gy, gz] (optional)}. Hands are in the mesh '
+    "file's frame, in metres (for a millimetre mesh: its axes and origin, lengths divided by "
+    "1000). This is the grasps.json of `forcegrasp generate` and the answer of POST /v1/grasps; "
+    "a bare list of grasps, or of hands, is read too."
+)
+
 METRIC_CHOICES = ("displacement", "six_direction", "penetration", "volume", "voxel")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("grasps", type=Path, help="grasps file (JSON, see the command's help)")
+    parser.epilog = GRASPS_FORMAT
+    parser.add_argument(
+        "grasps", type=Path, help="grasps file: JSON, as `forcegrasp generate` writes (see below)"
+    )
     parser.add_argument("--object", required=True, type=Path, help="the object's mesh file")
     parser.add_argument(
         "--units", choices=("auto", "m", "mm"), default="auto", help="mesh units (default auto)"

@@ -3,9 +3,10 @@
 ``--mano MANO_RIGHT.pkl`` (default ``$FORCEGRASP_MANO_PATH``) makes the grasps on a user's MANO hand
 instead of the embedded open hand; ``grasps.json`` names the hand model.
 
-Writes ``DIR/grasps.json`` (the same JSON as ``POST /v1/grasps`` answers: hands in the mesh file's
-frame, in metres) and ``DIR/grasp_000.ply`` ... (each posed hand with the object's axes, origin and
-units, so it overlays the input mesh in any viewer).
+Writes ``DIR/grasps.json`` (the same JSON as ``POST /v1/grasps`` answers) and ``DIR/grasp_000.ply``
+... (each posed hand). One units rule for both (``UNITS_RULE``, also in ``--help`` and in the JSON's
+``units``): every length is in metres in the mesh file's frame. A PLY overlays a metre mesh as it
+is; over a millimetre mesh, scale it by 1000 (``object.scale_applied`` in the JSON is 0.001).
 """
 
 from __future__ import annotations
@@ -27,7 +28,16 @@ def _vector(text: str) -> tuple[float, float, float]:
     return parts[0], parts[1], parts[2]
 
 
+UNITS_RULE = (
+    "Units: grasps.json and the PLY files give every length in metres, in the mesh file's frame "
+    "(its axes and origin); for a millimetre mesh the coordinates are divided by 1000, so scale a "
+    'PLY by 1000 to overlay the mesh. grasps.json says so in "units": "m" and '
+    '"object.scale_applied".'
+)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = UNITS_RULE
     parser.add_argument("mesh", type=Path, help="OBJ, STL, PLY, OFF, GLB or glTF file")
     parser.add_argument("--n", type=int, default=8, help="number of grasps (1..64, default 8)")
     parser.add_argument(
@@ -48,7 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="MANO_RIGHT.pkl",
         help="a MANO file to grasp with instead of the open hand (default $FORCEGRASP_MANO_PATH)",
     )
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output folder: grasps.json and grasp_000.ply ... (metres, see Units below)",
+    )
     parser.add_argument("--render", type=Path, default=None, metavar="PNG",
                         help="also draw a contact sheet of the grasps to PNG")  # fmt: skip
     parser.add_argument(
@@ -153,10 +168,13 @@ def run(args: argparse.Namespace) -> int:
     hand = res.canonical.hand
     faces = hand.faces.cpu().numpy()
     for i in range(hand.batch_size):
+        # UNITS_RULE: metres in the file's frame, like grasps.json.
         verts = obj.to_caller(hand.vertices[i].detach().cpu().double().numpy())
-        mesh = trimesh.Trimesh(np.asarray(verts), faces, process=False)
+        verts_m = np.asarray(verts) * obj.scale_to_metres
+        mesh = trimesh.Trimesh(verts_m, faces, process=False)
         mesh.export(args.out / f"grasp_{i:03d}.ply")
-    line = f"wrote {args.out / 'grasps.json'} and {hand.batch_size} PLY files"
+    line = f"wrote {args.out / 'grasps.json'} and {hand.batch_size} PLY files (metres"
+    line += ", the mesh was mm: scale by 1000 to overlay)" if obj.scale_to_metres != 1.0 else ")"
     if params.score:
         stable = sum(1 for g in body.grasps if g.stability and g.stability.stable)
         line += f"; {stable}/{len(body.grasps)} stable (< 2 cm)"

@@ -33,12 +33,16 @@ class PhysicsMethod:
     def synthesize(
         self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
     ) -> CanonicalGrasps:
+        # Progress per optimisation step; a cancelled job's callback raises and stops it there.
         out = self._synthesize(
-            obj, n, gravity=gravity, seed=seed, layer=hand_layer(), progress=False,
+            obj,
+            n,
+            gravity=gravity,
+            seed=seed,
+            layer=hand_layer(),
+            progress=progress if progress is not None else False,
             config=self.config(),
-        )  # fmt: skip
-        if progress is not None:
-            progress(1.0)
+        )
         return canonical_from_synthesis(out)
 
     def config(self) -> Any:

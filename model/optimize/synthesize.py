@@ -25,6 +25,7 @@ For one object (canonical frame, gravity ``g``):
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -193,10 +194,12 @@ def optimise_candidates(
     obj_pts: torch.Tensor,
     obj_nrm: torch.Tensor,
     history: dict[str, list[float]] | None = None,
+    on_step: Callable[[float], None] | None = None,
 ) -> dict[str, torch.Tensor]:
     """Optimise one chunk of candidates together; returns the final parameters.
 
-    ``history``, when given, receives the batch-mean of every loss term per step.
+    ``history``, when given, receives the batch-mean of every loss term per step. ``on_step``,
+    when given, is called after every step with the share of steps done (it may raise to stop).
     """
     bsz = len(cands)
     types = [c.grasp_type for c in cands]
@@ -319,6 +322,8 @@ def optimise_candidates(
                      "total": loss}  # fmt: skip
             for k, v in terms.items():
                 history.setdefault(k, []).append(float(v.detach().mean()))
+        if on_step is not None:
+            on_step((step + 1) / cfg.steps)
     return {"global_orient": go.detach(), "transl": tr.detach(), "hand_pose": pose.detach()}
 
 
@@ -424,7 +429,7 @@ def synthesize(
     config: SynthConfig | None = None,
     *,
     layer: Any = None,
-    progress: bool = True,
+    progress: bool | Callable[[float], None] = True,
 ) -> SynthesisResult:
     """``n`` physics-only grasps of ``obj`` (canonical frame) under gravity direction ``gravity``.
 
@@ -435,7 +440,9 @@ def synthesize(
         seed: seeds the candidates; the result is deterministic for a seed.
         config: :class:`SynthConfig`.
         layer: hand layer (default ``HandLayer.default()``).
-        progress: a tqdm bar on stderr over candidate batches.
+        progress: True: a tqdm bar on stderr over candidate batches; a callable: called with the
+            share of the work done in [0, 1] after every optimisation step and after the ranking
+            (an exception it raises stops the synthesis: how a cancelled job ends promptly).
 
     Returns:
         :class:`SynthesisResult` (best first by ``energies["score"]``).
@@ -465,15 +472,26 @@ def synthesize(
     chunks = [cands[i : i + cfg.batch_size] for i in range(0, m, cfg.batch_size)]
     from tqdm import tqdm
 
+    report = progress if callable(progress) else None
     params_all: list[dict[str, torch.Tensor]] = []
-    for chunk in tqdm(
-        chunks,
-        desc="synthesize",
-        unit="batch",
-        disable=not progress or len(chunks) < 2,
-        file=sys.stderr,
+    for ci, chunk in enumerate(
+        tqdm(
+            chunks,
+            desc="synthesize",
+            unit="batch",
+            disable=report is not None or not progress or len(chunks) < 2,
+            file=sys.stderr,
+        )
     ):
-        params_all.append(optimise_candidates(obj, layer, chunk, g_unit, cfg, obj_pts, obj_nrm))
+        on_step = None
+        if report is not None:
+            # Optimisation is the bulk of the time: 95 % of the bar, spread over the chunks.
+            def on_step(s: float, ci: int = ci, r: Callable[[float], None] = report) -> None:
+                r(0.95 * (ci + s) / len(chunks))
+
+        params_all.append(
+            optimise_candidates(obj, layer, chunk, g_unit, cfg, obj_pts, obj_nrm, on_step=on_step)
+        )
     params = {k: torch.cat([p[k] for p in params_all]) for k in params_all[0]}
     t1 = time.perf_counter()
     out, recs = evaluate_candidates(obj, layer, params, g_unit, cfg)
@@ -514,6 +532,8 @@ def synthesize(
             )
         )
     t2 = time.perf_counter()
+    if report is not None:
+        report(1.0)
     return SynthesisResult(
         hand=hand,
         grasps=grasps,

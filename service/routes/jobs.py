@@ -16,6 +16,16 @@ router = APIRouter(tags=["jobs"])
 JOB_ID = Path(..., pattern=r"^[A-Za-z0-9_-]{1,64}$", description="a job id from a 202 answer")
 
 
+def finished_message(status: str) -> str:
+    """Why a finished job cannot be cancelled, in plain words."""
+    done = {"succeeded": "has already succeeded", "failed": "has already failed",
+            "cancelled": "was already cancelled"}  # fmt: skip
+    return (
+        f"the job {done.get(status, 'has already ended')}: only a queued or running job can be "
+        "cancelled"
+    )
+
+
 @router.get(
     "/v1/jobs",
     response_model=api.JobList,
@@ -51,7 +61,7 @@ async def cancel_job(request: Request, job_id: str = JOB_ID) -> api.Job:
     if before is None:
         raise ApiError(404, "job_not_found", f"no job {job_id[:64]!r}")
     if before.status in ("succeeded", "failed", "cancelled"):
-        raise ApiError(409, "job_finished", f"the job is already {before.status}")
+        raise ApiError(409, "job_finished", finished_message(before.status))
     j = await anyio.to_thread.run_sync(store.cancel, job_id)
     assert j is not None
     return job_to_api(j)
