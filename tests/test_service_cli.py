@@ -1,5 +1,5 @@
-"""``forcegrasp generate``: grasps.json is the API's response (hands in the mesh file's frame, metres)
-and each PLY overlays the input mesh in its own units."""
+"""``forcegrasp generate``: grasps.json is the API's response and the PLYs are the same hands, under
+one units rule: metres, in the mesh file's frame (stated in ``--help`` and in the JSON)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from forcegrasp import api
 from forcegrasp.cli import main
 
 
-def test_generate_writes_the_api_json_and_overlaying_plys(tmp_path: Path, capsys: object) -> None:
+def test_generate_writes_the_api_json_and_plys_in_metres(tmp_path: Path, capsys: object) -> None:
     mesh = trimesh.creation.cylinder(radius=35.0, height=120.0, sections=32)  # millimetres
     mesh.apply_translation([500.0, -200.0, 40.0])
     path = tmp_path / "cyl_mm.stl"
@@ -26,17 +26,18 @@ def test_generate_writes_the_api_json_and_overlaying_plys(tmp_path: Path, capsys
     assert rc == 0
     body = api.GenerateResponse.model_validate_json((out / "grasps.json").read_text())
     assert body.object.units_detected == "mm" and body.object.scale_applied == 0.001
+    assert json.loads((out / "grasps.json").read_text())["units"] == "m"
+    mesh_m = trimesh.Trimesh(mesh.vertices * 0.001, mesh.faces)
     assert len(body.grasps) == 2 and body.method == "heuristic-wrap"
     for i, g in enumerate(body.grasps):
         hand = trimesh.load(out / f"grasp_{i:03d}.ply", process=False)
         v = np.asarray(hand.vertices)
-        # the PLY is in the file's millimetres and touches the cylinder (within 5 mm of it)
-        assert 80.0 < float(np.ptp(v, axis=0).max()) < 300.0  # a hand, in mm (not 0.1 m)
-        d = trimesh.proximity.signed_distance(mesh, v[::10])
-        assert float(np.max(d)) > -5.0  # some vertex within 5 mm of the surface (or inside)
-        # the JSON joints are the same hand in metres on the file's axes
-        wrist_mm = np.asarray(g.joints[0]) / 0.001
-        assert float(np.linalg.norm(v - wrist_mm, axis=1).min()) < 40.0
+        # the PLY is in metres on the file's axes and touches the cylinder (within 5 mm of it)
+        assert 0.08 < float(np.ptp(v, axis=0).max()) < 0.3  # a hand, in metres (not 100 m)
+        d = trimesh.proximity.signed_distance(mesh_m, v[::10])
+        assert float(np.max(d)) > -0.005  # some vertex within 5 mm of the surface (or inside)
+        # the JSON joints are the same hand, same units
+        assert float(np.linalg.norm(v - np.asarray(g.joints[0]), axis=1).min()) < 0.04
     # what `forcegrasp evaluate` reads
     from forcegrasp.model.evaluate.grasp_files import read_grasps
 

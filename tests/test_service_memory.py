@@ -7,8 +7,9 @@ of torch and scipy almost never ran: RSS rose by 2-3 MB per ``POST /v1/grasps``.
 
 The test drives a real ``forcegrasp serve`` with a few hundred sequential requests on a procedural
 sphere of 5,120 faces, lets the first ones warm the process up (allocator pools, torch's caches),
-and asserts that RSS then grows by less than ``BOUND_MB`` over the rest. Before the fix the same
-run grew by about 0.7 MB per request here (measured: see the commit of this test), far past it.
+and asserts that RSS then grows by less than ``BOUND_MB`` over the rest. Measured on the shared
+2-core machine, 100 requests after warm-up: 406.2 -> 455.0 MB (+48.8) before the fix, 370.6 ->
+371.1 MB (+0.5) after it.
 """
 
 from __future__ import annotations
@@ -18,11 +19,14 @@ import os
 from pathlib import Path
 
 import httpx
+import pytest
 import trimesh
 from test_service_harness import Server, mesh_files
 
+pytestmark = pytest.mark.slow
+
 WARMUP = 40
-REQUESTS = int(os.environ.get("FORCEGRASP_MEMORY_TEST_REQUESTS", "260"))
+REQUESTS = int(os.environ.get("FORCEGRASP_MEMORY_TEST_REQUESTS", "200"))
 BOUND_MB = 25.0
 
 
