@@ -12,7 +12,10 @@ Every variable (defaults in brackets):
 - ``FORCEGRASP_MAX_UPLOAD_MB`` [50]: request body limit, enforced while the body streams in.
 - ``FORCEGRASP_MAX_FACES`` [500000]: meshes with more faces are refused (``too_many_faces``, 413).
 - ``FORCEGRASP_SYNC_MAX_N`` [8]: ``POST /v1/grasps`` with a larger ``n`` is queued (202).
-- ``FORCEGRASP_SYNC_CONCURRENCY`` [1]: synchronous requests computed at once by the API process.
+- ``FORCEGRASP_SYNC_CONCURRENCY`` [0: auto]: synchronous requests computed at once by the API
+  process. 0 (the default) takes the cores this process may run on divided by
+  ``FORCEGRASP_TORCH_THREADS`` (at least 1; see ``default_sync_concurrency``): with one torch
+  thread per request, one request per core. Measured in ``benchmarks/results/service_concurrency.md``.
 - ``FORCEGRASP_SYNC_BACKLOG`` [8]: synchronous requests allowed to wait; beyond it: 429.
 - ``FORCEGRASP_QUEUE_MAX`` [100]: queued + running jobs allowed; beyond it ``POST`` answers 429.
 - ``FORCEGRASP_JOB_LEASE_S`` [30]: a running job's lease; the worker renews it every third of it.
@@ -51,7 +54,7 @@ class Settings:
     max_upload_mb: float = 50.0
     max_faces: int = 500_000
     sync_max_n: int = 8
-    sync_concurrency: int = 1
+    sync_concurrency: int = 0  # 0: default_sync_concurrency(torch_threads)
     sync_backlog: int = 8
     queue_max: int = 100
     job_lease_s: float = 30.0
@@ -69,6 +72,10 @@ class Settings:
         object.__setattr__(self, "data_dir", Path(self.data_dir).expanduser())
         object.__setattr__(self, "api_keys", tuple(self.api_keys))
         object.__setattr__(self, "methods", tuple(self.methods))
+        if self.sync_concurrency == 0:
+            object.__setattr__(
+                self, "sync_concurrency", default_sync_concurrency(max(1, self.torch_threads))
+            )
         if self.mano_path is not None:
             object.__setattr__(self, "mano_path", Path(self.mano_path).expanduser())
 
@@ -138,6 +145,20 @@ class Settings:
                 v = v.split("://", 1)[0] + "://***@" + v.rsplit("@", 1)[1]
             out[f.name] = str(v) if isinstance(v, Path) else v
         return out
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity; ``os.cpu_count()`` where unknown)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def default_sync_concurrency(torch_threads: int = 1) -> int:
+    """Synchronous requests at once when ``FORCEGRASP_SYNC_CONCURRENCY`` is 0 or unset: the
+    usable cores divided by the torch threads each request uses, at least 1."""
+    return max(1, usable_cores() // max(1, torch_threads))
 
 
 def _parse(name: str, raw: str, default: object) -> object:
