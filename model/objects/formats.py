@@ -568,7 +568,11 @@ def _check_gltf(doc: Any, bin_len: int | None, max_faces: int, base_dir: Path | 
             _limit_faces(total_t, max_faces, "glTF accessors")
             _limit_vertices(total_v, max_faces, "glTF accessors")
     except (AttributeError, TypeError, KeyError, IndexError) as e:
-        raise CorruptMeshError(f"glTF document is malformed: {e!r}") from None
+        log.info("glTF check failed: %r", e)
+        raise CorruptMeshError(
+            "glTF document is malformed: an entry of its buffers, bufferViews, accessors, meshes "
+            "or nodes is not shaped as glTF 2.0 describes it"
+        ) from None
 
 
 # ----------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ shared by every gravity direction of the same mesh.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import time
 from collections.abc import Sequence
@@ -42,6 +43,8 @@ from forcegrasp.model.objects.units import (
     decide_units,
     principal_extents,
 )
+
+log = logging.getLogger(__name__)
 
 # Bump when repair/frame logic changes: it is part of every cache key built on content_hash.
 PIPELINE_VERSION = "1"
@@ -96,7 +99,11 @@ def load_object(
         except MemoryError:
             raise
         except Exception as e:  # a pathological mesh must be a 4xx for the service, not a 500
-            raise CorruptMeshError(f"the mesh could not be repaired: {e!r}") from e
+            log.info("repair failed: %s: %s", type(e).__name__, e)
+            raise CorruptMeshError(
+                f"the mesh could not be repaired ({len(raw.faces)} faces, {len(raw.vertices)} "
+                "vertices): its faces do not form a surface the repair steps can work on"
+            ) from e
     if len(mesh_in.faces) == 0 or mesh_in.area <= 0:
         raise ZeroAreaError("after removing degenerate faces no surface is left")
     extents_in = principal_extents(mesh_in.vertices)
