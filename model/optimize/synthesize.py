@@ -495,10 +495,14 @@ def synthesize(
     params = {k: torch.cat([p[k] for p in params_all]) for k in params_all[0]}
     t1 = time.perf_counter()
     out, recs = evaluate_candidates(obj, layer, params, g_unit, cfg)
+    if report is not None:
+        report(0.96)  # each stage end is also where a cancelled job stops
     order = sorted(range(m), key=lambda i: (recs[i]["energies"]["score"], i))
     t_check = time.perf_counter()
     if cfg.hold_check:
         order = hold_checked_order(obj, out, recs, order, n, g_unit, cfg)
+        if report is not None:
+            report(0.99)
     t_check = time.perf_counter() - t_check
     order = order[:n]
     for i in order:
