@@ -143,7 +143,7 @@ def test_errors_are_exceptions_with_codes(fg: Client) -> None:
     with pytest.raises(BadRequest) as e:
         truncated = b"\0" * 80 + (1000).to_bytes(4, "little") + b"\0" * 500  # claims 1000 faces
         fg.generate(truncated, format="stl", n=1, method="heuristic-wrap")
-    assert e.value.status in (400, 422) and e.value.code == "corrupt_mesh"
+    assert e.value.status in (400, 422) and e.value.code == "truncated_mesh"
     with pytest.raises(BadRequest) as e2:
         fg.generate(cylinder(), n=1, method="no-such-method")
     assert e2.value.code == "unknown_method"
