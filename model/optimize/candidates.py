@@ -55,6 +55,7 @@ def _perp_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 APPROACH_COS: dict[str, tuple[float, float]] = {
     "below": (0.85, 1.0),
+    "side_below": (0.15, 0.85),
     "side": (-0.5, 0.5),
     "above": (-1.0, -0.5),
 }
@@ -62,9 +63,9 @@ APPROACH_COS: dict[str, tuple[float, float]] = {
 
 def approach_direction(up: np.ndarray, kind: str | bool, rng: np.random.Generator) -> np.ndarray:
     """(3,) unit direction from the hand to the object, its cosine with ``up`` uniform in the band of
-    ``kind``: ``"below"`` (palm under the object, within ~32 deg of up), ``"side"`` (within 30 deg
-    of horizontal) or ``"above"`` (palm over the object). ``True`` / ``False`` are the old
-    ``below`` / side-below (cosine 0.15-0.85) bands."""
+    ``kind``: ``"below"`` (palm under the object, within ~32 deg of up), ``"side_below"`` (the
+    first synthesizer's second band, cosine 0.15-0.85), ``"side"`` (within 30 deg of horizontal)
+    or ``"above"`` (palm over the object). ``True`` / ``False`` mean ``below`` / ``side_below``."""
     if kind is True:
         kind = "below"
     lo, hi = (0.15, 0.85) if kind is False else APPROACH_COS[str(kind)]

@@ -177,3 +177,19 @@ def checked_config() -> SynthConfig:
     """The configuration of the ``physics-checked`` method: more candidates, re-ranked by the
     MuJoCo hold test (1 s under the request's gravity, then the six axis directions)."""
     return SynthConfig(candidates_per_grasp=6, hold_check=True, hold_check_six=True)
+
+
+def v1_config() -> SynthConfig:
+    """The first synthesizer's choices, as far as this configuration reaches them: palm from below
+    (60 %) or the side-below, uniform grasp types with a random spin, no squeeze, no opposition
+    term or ranking penalties (its HO3D run: ``benchmarks/results/ho3d_physics_v1_r20``). Not
+    bit-identical: the nearest vertices are refreshed every 20 steps (was 10) and the ranking
+    reads the exact penetration depth against the squeeze cap (was the grid's against 3 mm)."""
+    return SynthConfig(
+        approach_shares=(("below", 0.6), ("side_below", 0.4)),
+        size_rule=False,
+        squeeze_depth_m=0.0,
+        w_oppose=0.0,
+        rank_opposition_penalty=0.0,
+        rank_tray_penalty=0.0,
+    )
