@@ -129,6 +129,8 @@ class SynthConfig:
             six-direction test: say so beside any distinction figure of a method that uses it).
         hold_check_max: at most this many candidates are tested per returned grasp.
         hold_check_s: simulated seconds of the hold test.
+        hold_check_max_depth_mm: a tested candidate deeper than this (exact depth) ranks after
+            the ones within it (the distinction test's limit, 5 mm).
     """
 
     candidates_per_grasp: int = 4
@@ -168,6 +170,7 @@ class SynthConfig:
     hold_check_six: bool = True
     hold_check_max: int = 8
     hold_check_s: float = 1.0
+    hold_check_max_depth_mm: float = 5.0
 
     def with_(self, **kw: object) -> SynthConfig:
         return replace(self, **kw)  # type: ignore[arg-type]

@@ -360,9 +360,9 @@ def hold_checked_order(
 
     Candidates are tested in score order, at most ``hold_check_max`` per returned grasp, stopping
     once ``n`` have held under the request's gravity (and all six axis directions when
-    ``hold_check_six``) without a hand vertex deeper than the squeeze cap. Tested ones come
-    first: held before not held, within the cap before deeper, then more of the six directions
-    held, then the score; untested ones follow in score order. Each record's energies
+    ``hold_check_six``) without a hand vertex deeper than ``hold_check_max_depth_mm`` (the
+    distinction test's 5 mm). Tested ones come first: held before not held, within that depth
+    before deeper, then more of the six directions held, then the score; untested ones follow in score order. Each record's energies
     get ``hold_held``, ``hold_disp_cm``, ``hold_six_held`` (-1 untested) and ``hold_check_s``.
     """
     from forcegrasp.model.optimize.hold_check import hold_test
@@ -383,7 +383,8 @@ def hold_checked_order(
             hold_six_held=float(res.six_held if res.six_run else (0 if cfg.hold_check_six else -1)),
             hold_check_s=float(res.seconds),
         )
-        deep = e["max_depth_mm"] >= 1000.0 * cfg.squeeze_cap_m
+        # Deeper than the distinction test allows (5 mm): it cannot count as held there.
+        deep = e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
         key = (0.0 if res.held else 1.0, float(deep), -float(res.six_held), e["score"])
         tested.append((key, i))
         if res.held and not deep and (not cfg.hold_check_six or res.six_held == 6):
