@@ -409,7 +409,7 @@ class JobStatus(StrEnum):
         return self in (JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled)
 
 
-JobKind = Literal["labels", "grasps"]
+JobKind = Literal["labels", "grasps", "dataset-unit"]  # dataset-unit: `forcegrasp dataset --queue`
 
 
 class Job(BaseModel):

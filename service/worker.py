@@ -166,6 +166,10 @@ def run_job(
     kind: str, params: dict[str, Any], payload: bytes, settings: Settings, progress: Any
 ) -> dict[str, Any]:
     """Run one job of ``kind`` on its stored params and mesh bytes; returns the result JSON."""
+    if kind == "dataset-unit":  # a training-data build unit: no mesh payload (service.dataset_queue)
+        from forcegrasp.service.dataset_queue import run_dataset_unit
+
+        return run_dataset_unit(params, progress)
     fmt, name = params["format"], params.get("name")
     handlers: dict[str, tuple[Any, Any]] = {
         "labels": (api.LabelParams, operations.labels),

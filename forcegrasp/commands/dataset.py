@@ -1,55 +1,149 @@
-"""``forcegrasp dataset``: build generator training shards (synthesize, force-label, keep the maps).
+"""``forcegrasp dataset``: build generator training data, format v2 (synthesize, force-label, record).
 
-One shard ``<out>/<object>.npz`` per object, so an interrupted build resumes where it stopped; a
-failing object is reported and skipped. Only training objects (objects.md) are accepted.
+Every training object (procedural shapes and the YCB training objects of objects.md; benchmark and
+blind-test objects are refused) under ``--rotations`` seeded gravity directions, ``--grasps`` grasps
+each. Resumable: finished units are staged in ``<out>/staging.jsonl`` and packed into
+``<out>/shard-NNNNN.npz``; a second run skips what is done. Progress is one log line per unit on
+stderr (runs under ``nohup``). ``--workers N`` builds in N processes here; ``--queue`` puts the units
+on the service queue instead (``FORCEGRASP_REDIS_URL``: Redis, ``forcegrasp worker`` on any machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from pathlib import Path
-
-
-def _shard(out: Path, name: str, tmp: bool = False) -> Path:
-    """Shard file of object ``name`` (``shape:3`` -> ``shape_3.npz``)."""
-    stem = name.replace(":", "_")
-    return out / (f".{stem}.tmp.npz" if tmp else f"{stem}.npz")
+from typing import Any
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", required=True, type=Path, help="folder for the .npz shards")
-    p.add_argument("--shapes", type=int, default=32, help="procedural training shapes (default 32)")
+    p.add_argument("--out", required=True, type=Path, help="data set folder (shards + staging)")
+    p.add_argument("--shapes", type=int, default=240, help="procedural shapes (default 240)")
+    p.add_argument("--first-shape", type=int, default=0, help="id of the first shape (default 0)")
     p.add_argument("--no-ycb", action="store_true", help="leave out the YCB training objects")
     p.add_argument("--objects", nargs="*", help="explicit object names (shape:K or YCB names)")
-    p.add_argument("--grasps-per-object", type=int, default=4)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rotations", type=int, default=16, help="gravity directions per object")
+    p.add_argument("--first-rotation", type=int, default=0)
+    p.add_argument(
+        "--grasps", "--grasps-per-object", dest="grasps", type=int, default=4,
+        help="grasps per object-rotation (default 4)",
+    )  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="synthesis seed")
+    p.add_argument("--rotation-seed", type=int, default=0)
+    p.add_argument("--object-seed", type=int, default=0, help="seed family of procedural shapes")
+    p.add_argument("--synth", nargs="*", default=[], metavar="KEY=VALUE", help="SynthConfig fields")
+    p.add_argument(
+        "--search", nargs="*", default=[], metavar="KEY=VALUE", help="SearchConfig fields"
+    )
+    p.add_argument("--workers", type=int, default=1, help="processes on this machine (default 1)")
+    p.add_argument("--queue", action="store_true", help="run the units on the service queue")
+    p.add_argument("--limit", type=int, default=None, help="build at most this many units")
+    p.add_argument("--pack-every", type=int, default=256, help="records per packed shard")
+    p.add_argument("--nice", type=int, default=0, help="niceness to add to this run")
+    p.add_argument("--plan", action="store_true", help="print what would be built and exit")
+    p.add_argument("--summary", action="store_true", help="print the folder's counts and exit")
+    p.add_argument(
+        "--verify", type=int, default=0, metavar="N",
+        help="rebuild N records (spread over the shards) and check their map hashes, then exit",
+    )  # fmt: skip
+
+
+def _overrides(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"expected KEY=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+    from forcegrasp.model.data.catalog import default_object_names
+    from forcegrasp.model.data.engine import log_line, run_units
+    from forcegrasp.model.data.folder import DatasetFolder
+    from forcegrasp.model.data.units import plan_units
 
-    from forcegrasp.model.data.build import BuildConfig, default_object_names, iter_samples
-    from forcegrasp.model.data.samples import save_samples
+    folder = DatasetFolder(args.out)
+    if args.summary:
+        print(json.dumps(folder.summary(), indent=2))
+        return 0
+    if args.verify:
+        return _verify(folder, args.verify)
+    names = args.objects or default_object_names(args.shapes, not args.no_ycb, args.first_shape)
+    try:
+        units = plan_units(
+            names, args.rotations, args.grasps, first_rotation=args.first_rotation,
+            object_seed=args.object_seed, rotation_seed=args.rotation_seed, synth_seed=args.seed,
+            synth=_overrides(args.synth), search=_overrides(args.search),
+        )  # fmt: skip
+    except (ValueError, TypeError) as exc:
+        print(f"forcegrasp dataset: {exc}", file=sys.stderr)
+        return 1
+    if args.plan:
+        done = folder.done_units() if args.out.exists() else set()
+        todo = sum(u.id not in done for u in units)
+        print(
+            f"{len(names)} objects x {args.rotations} rotations x {args.grasps} grasps: "
+            f"{len(units)} units ({len(units) * args.grasps} samples), {todo} to build"
+        )
+        return 0
+    if args.nice:
+        os.nice(args.nice)
+    results = None
+    if args.queue:
+        from forcegrasp.service.dataset_queue import queue_results
+        from forcegrasp.service.settings import Settings
 
-    names = args.objects or default_object_names(args.shapes, ycb=not args.no_ycb)
-    args.out.mkdir(parents=True, exist_ok=True)
-    todo = [n for n in names if not _shard(args.out, n).exists()]
-    cfg = BuildConfig(grasps_per_object=args.grasps_per_object, seed=args.seed)
-    failed = 0
-    bar = tqdm(total=len(todo), desc="objects", file=sys.stderr)
-    for name in todo:
-        try:
-            for _, samples in iter_samples([name], cfg):
-                tmp = _shard(args.out, name, tmp=True)
-                save_samples(tmp, samples)
-                tmp.replace(_shard(args.out, name))
-        except Exception as exc:  # one bad object must not stop the build
-            failed += 1
-            print(f"{name}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        bar.update(1)
-    bar.close()
+        settings = Settings.from_env()
+        log_line(f"queue: {settings.backend} ({settings.queue_name}); run `forcegrasp worker`")
+
+        def results(specs: list[dict[str, Any]]) -> Any:
+            return queue_results(specs, folder.path, settings, log=log_line)
+
+    report = run_units(
+        units, folder, workers=args.workers, pack_every=args.pack_every, limit=args.limit,
+        nice=0, results=results,
+    )  # fmt: skip
+    rate = report.records_per_core_hour
     print(
-        f"{len(todo) - failed} objects built, {failed} failed, {len(names) - len(todo)} already there"
+        json.dumps(
+            {
+                "units_built": report.built,
+                "units_failed": report.failed,
+                "units_already_there": report.skipped,
+                "samples_built": report.records,
+                "wall_s": round(report.wall_s, 1),
+                "cpu_s": round(report.cpu_s, 1),
+                "samples_per_core_hour": round(rate, 1) if rate else None,
+                "shards_written": report.shards,
+            },
+            indent=2,
+        )
     )
-    return 1 if failed else 0
+    return 1 if report.failed else 0
+
+
+def _verify(folder: Any, n: int) -> int:
+    from forcegrasp.model.data.rebuild import RebuildMismatch, rebuild_sample
+
+    records = list(folder.records())
+    if not records:
+        print(f"no packed records in {folder.path}", file=sys.stderr)
+        return 2
+    step = max(1, len(records) // n)
+    picked = records[::step][:n]
+    bad = 0
+    for r in picked:
+        try:
+            rebuild_sample(r, verify=True)
+        except RebuildMismatch as exc:
+            bad += 1
+            print(str(exc), file=sys.stderr)
+    print(f"{len(picked) - bad} of {len(picked)} records rebuilt with their build-time map hash")
+    return 1 if bad else 0

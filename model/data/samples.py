@@ -1,9 +1,14 @@
-"""The training-sample format: force-aware contact maps on object samples, one grasp each.
+"""The training sample (maps on object samples, one grasp each) and the v1 shard format.
 
-A shard is one ``.npz`` file holding S samples of N points stacked along the first axis:
+``LabelledSample`` is what the trainer takes, whatever the storage. Data format v2
+(``.records``) stores the grasp and its label and rebuilds these arrays on load (``.rebuild``).
+
+v1 (``forcegrasp-data/1``, the first builds): a shard is one ``.npz`` file holding S samples of N points stacked along the first axis:
 ``points (S, N, 3)`` metres (canonical object frame, CoM at the origin, gravity -z), ``normals (S, N, 3)``,
 ``contact (S, N)`` in [0, 1], ``part (S, N)`` int 0..15, ``force (S, N)`` newtons, ``displacement_m (S,)``
-(final object displacement of the labelling simulation), and ``object (S,)`` names.
+(final object displacement of the labelling simulation), and ``object (S,)`` names. It holds no
+hand, so a v1 shard cannot be converted to v2 (nothing to re-label or re-map from): it is still
+read here (``forcegrasp train`` takes both), and a v2 build of the same objects replaces it.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ class LabelledSample:
     force: np.ndarray
     displacement_m: float
     object: str = "object"
+    geometry_key: str = ""  # same key, same points and normals (v2 records: object + rotation)
 
     @property
     def weight(self) -> float:

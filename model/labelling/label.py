@@ -127,6 +127,8 @@ def label_grasp(
         "coarse_candidates": result.coarse_count,
         "steps_simulated": int(r.n_steps_run.sum()),
         "max_displacement_m": max_disp,
+        # after 35 steps (35 ms at 1 ms), beside the 1 s final one: the data v2 records keep both
+        "displacement_35_steps_m": float(r.displacement_m[b, min(35, n_run)]),
         "skipped_parts": list(scene.skipped_parts),
         "hand_geoms": len(scene.geom_part),
         "object_geoms": len(scene.object_geoms),
