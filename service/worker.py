@@ -166,7 +166,7 @@ def run_job(
     kind: str, params: dict[str, Any], payload: bytes, settings: Settings, progress: Any
 ) -> dict[str, Any]:
     """Run one job of ``kind`` on its stored params and mesh bytes; returns the result JSON."""
-    if kind == "dataset-unit":  # a training-data build unit: no mesh payload (service.dataset_queue)
+    if kind == "dataset-unit":  # a training-data build unit, no mesh (service.dataset_queue)
         from forcegrasp.service.dataset_queue import run_dataset_unit
 
         return run_dataset_unit(params, progress)

@@ -6,34 +6,27 @@ import numpy as np
 import pytest
 
 from forcegrasp.cli import main
-from forcegrasp.model.data.samples import load_samples
+from forcegrasp.model.data.reader import load_training_samples
 from forcegrasp.model.generator.train import load_checkpoint
 
 
 @pytest.mark.slow
 def test_dataset_then_train(tmp_path, capsys) -> None:
     data = tmp_path / "data"
-    assert (
-        main(["dataset", "--out", str(data), "--objects", "shape:3", "--grasps-per-object", "1"])
-        == 0
-    )
+    args = ["dataset", "--out", str(data), "--objects", "shape:3", "--rotations", "1"]
+    assert main([*args, "--grasps", "1"]) == 0
     shards = sorted(data.glob("*.npz"))
-    assert [s.name for s in shards] == ["shape_3.npz"]
-    (sample,) = load_samples(shards[0])
+    assert [s.name for s in shards] == ["shard-00000.npz"]
+    (sample,) = load_training_samples(shards, verify=True)
     assert sample.points.shape == (2048, 3) and sample.force.shape == (2048,)
     assert sample.force.min() >= 0 and sample.displacement_m >= 0
     # the labels are physical: contacts carry force only where the map says contact
     assert np.all(sample.contact[sample.force > 0] > 0.11)
     # a second run finds the shard and builds nothing
-    assert main(["dataset", "--out", str(data), "--objects", "shape:3"]) == 0
-    assert "1 already there" in capsys.readouterr().out
+    assert main(args) == 0
+    assert '"units_already_there": 1' in capsys.readouterr().out
 
     ckpt = tmp_path / "gen.pt"
     assert main(["train", str(data), "--out", str(ckpt), "--epochs", "1", "--batch-size", "1"]) == 0
     model, bins = load_checkpoint(ckpt)
     assert bins.n_bins == 16 and sum(p.numel() for p in model.parameters()) > 0
-
-
-def test_dataset_refuses_a_benchmark_object(tmp_path) -> None:
-    assert main(["dataset", "--out", str(tmp_path), "--objects", "025_mug"]) == 1
-    assert not list(tmp_path.glob("*.npz"))

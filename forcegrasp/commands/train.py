@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("data", type=Path, help="folder of .npz shards (forcegrasp dataset)")
+    p.add_argument("data", type=Path, nargs="+", help="data set folders or .npz shards (v2, or v1)")
     p.add_argument("--out", required=True, type=Path, help="checkpoint file to write")
     p.add_argument("--epochs", type=int, default=100)
     p.add_argument("--batch-size", type=int, default=8)
@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from forcegrasp.model.data.samples import load_samples
+    from forcegrasp.model.data.reader import load_training_samples, shard_files
     from forcegrasp.model.generator.train import (
         TrainConfig,
         print_progress,
@@ -29,11 +29,15 @@ def run(args: argparse.Namespace) -> int:
         train_generator,
     )
 
-    shards = sorted(args.data.glob("*.npz"))
-    if not shards:
-        print(f"no .npz shards in {args.data}")
+    try:
+        shards = shard_files(args.data)
+    except FileNotFoundError as exc:
+        print(exc)
         return 2
-    samples = [s for f in shards for s in load_samples(f)]
+    if not shards:
+        print(f"no .npz shards in {' '.join(map(str, args.data))}")
+        return 2
+    samples = load_training_samples(shards)
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     res = train_generator(

@@ -116,6 +116,12 @@ class GraspRecord:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for k in _FLOAT32_SCALARS:  # stored as float32: held as the value read back
+            setattr(self, k, float(np.float32(getattr(self, k))))
+        for k in ("index", "object_seed", "rotation", "points_seed", "n_points", "synth_seed"):
+            setattr(self, k, int(getattr(self, k)))
+        self.label_step = int(self.label_step)
+        self.stable = bool(self.stable)
         self.gravity = np.asarray(self.gravity, dtype=np.float64).reshape(3)
         self.hand = np.asarray(self.hand, dtype=np.float32).reshape(HAND_SIZE)
         j = len(np.asarray(self.contact_force).reshape(-1))
@@ -198,6 +204,7 @@ _DTYPES: dict[str, Any] = {
     "displacement_35_m": np.float32, "displacement_1s_m": np.float32,
     "max_displacement_m": np.float32,
 }  # fmt: skip
+_FLOAT32_SCALARS = ("dampratio", "displacement_35_m", "displacement_1s_m", "max_displacement_m")
 _STRINGS = ("unit", "object", "hand_model", "grasp_type", "maps_hash")
 
 
