@@ -165,10 +165,11 @@ def _progress_line(i: int, total: int, res: dict[str, Any], rep: BuildReport, wa
         else f"FAILED ({res.get('error')})"
     )
     per_h = rep.records / wall * 3600 if wall > 0 else 0.0
+    per_core_h = rep.records_per_core_hour or 0.0
     eta = wall / i * (total - i)
     return (
         f"[{i}/{total}] {res['id']}: {what}; {rep.records} samples so far, "
-        f"{per_h:.0f}/h wall, {eta / 60:.0f} min left"
+        f"{per_h:.0f}/h wall, {per_core_h:.0f}/core-hour (CPU), {eta / 60:.0f} min left"
     )
 
 

@@ -178,9 +178,18 @@ def _code_version() -> str:
 
 
 def build_unit(
-    spec: UnitSpec, layer: Any = None, progress: Callable[[float], None] | None = None
+    spec: UnitSpec,
+    layer: Any = None,
+    progress: Callable[[float], None] | None = None,
+    timings: dict[str, float] | None = None,
 ) -> list[GraspRecord]:
-    """Synthesize, label and record the grasps of one unit (see the module docstring)."""
+    """Synthesize, label and record the grasps of one unit (see the module docstring).
+
+    ``timings``, when given, receives the CPU seconds of the synthesis, the labelling and the map
+    rebuild+hash (``synth_cpu_s``, ``label_cpu_s``, ``maps_cpu_s``).
+    """
+    import time
+
     import torch
 
     from forcegrasp.model.data.rebuild import load_training_object, record_hand, record_maps
@@ -200,10 +209,13 @@ def build_unit(
 
         layer = HandLayer.default()
     search = SearchConfig(**spec.search)
+    c0 = time.process_time()
     res = synthesize(
         obj, spec.grasps, (0.0, 0.0, -1.0), spec.seed, SynthConfig(**spec.synth),
         layer=layer, progress=False,
     )  # fmt: skip
+    if timings is not None:
+        timings["synth_cpu_s"] = time.process_time() - c0
     if progress is not None:
         progress(0.5)
     h = res.hand
@@ -214,6 +226,7 @@ def build_unit(
         label = label_grasp(
             record_hand(rec, layer), obj, (0.0, 0.0, -STANDARD_GRAVITY_MPS2), search, layer=layer
         )
+        c1 = time.process_time()
         a = label.arrays()
         rec = dataclasses.replace(
             rec,
@@ -231,6 +244,10 @@ def build_unit(
         )
         rec.maps_hash = maps_hash(*record_maps(rec, obj, layer))
         out.append(rec)
+        if timings is not None:
+            timings["label_cpu_s"] = timings.get("label_cpu_s", 0.0) + (c1 - c0)
+            timings["maps_cpu_s"] = timings.get("maps_cpu_s", 0.0) + (time.process_time() - c1)
+        c0 = time.process_time()
         if progress is not None:
             progress(0.5 + 0.5 * (i + 1) / len(res))
     return out
@@ -257,12 +274,14 @@ def build_unit_json(spec: dict[str, Any], progress: Callable[[float], None] | No
 
     t0 = time.perf_counter()
     u = UnitSpec.from_dict(spec)
-    recs = build_unit(u, progress=progress)
+    timings: dict[str, float] = {}
+    recs = build_unit(u, progress=progress, timings=timings)
     return {
         "unit": u.id,
         "records": [r.to_dict() for r in recs],
         "meta": settings_used(u),
         "seconds": round(time.perf_counter() - t0, 3),
+        "timings": {k: round(v, 3) for k, v in timings.items()},
     }
 
 
