@@ -1,31 +1,48 @@
-"""``forcegrasp train``: train the force-aware generator on dataset shards."""
+"""``forcegrasp train``: train the force-aware generator on data set shards (v2, or v1).
+
+A named recipe (``--config paper`` or ``cpu``) with any field overridden; validation split by
+object (``--val-fraction``); one CSV row per epoch (``--csv``, default ``<out>.csv``); a checkpoint
+every ``--save-every`` epochs that ``--resume`` continues from; the best validation checkpoint as
+``<out stem>.best.pt``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import sys
 from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", type=Path, nargs="+", help="data set folders or .npz shards (v2, or v1)")
     p.add_argument("--out", required=True, type=Path, help="checkpoint file to write")
-    p.add_argument("--epochs", type=int, default=100)
-    p.add_argument("--batch-size", type=int, default=8)
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--config", choices=("paper", "cpu"), default="paper", help="named recipe")
+    p.add_argument("--epochs", type=int, default=None)
+    p.add_argument("--batch-size", type=int, default=None)
+    p.add_argument("--lr", type=float, default=None)
+    p.add_argument("--n-points", type=int, default=None, help="points per object (default: all)")
+    p.add_argument("--force-loss", choices=("l1", "ce"), default=None)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--val-fraction", type=float, default=0.1, help="share of samples held out, by object"
+    )
+    p.add_argument("--csv", type=Path, default=None, help="per-epoch log (default <out>.csv)")
     p.add_argument(
         "--save-every", type=int, default=5, help="checkpoint every N epochs (0: end only)"
     )
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint at --out")
+    p.add_argument("--workers", type=int, default=1, help="processes to rebuild v2 records")
+    p.add_argument("--verify", action="store_true", help="check every v2 record's map hash")
 
 
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from forcegrasp.model.data.reader import load_training_samples, shard_files
+    from forcegrasp.model.data.reader import load_training_samples, shard_files, split_by_object
     from forcegrasp.model.generator.train import (
-        TrainConfig,
+        CONFIGS,
         print_progress,
-        save_checkpoint,
         train_generator,
     )
 
@@ -37,13 +54,49 @@ def run(args: argparse.Namespace) -> int:
     if not shards:
         print(f"no .npz shards in {' '.join(map(str, args.data))}")
         return 2
-    samples = load_training_samples(shards)
-    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    res = train_generator(
-        samples, cfg, on_epoch=print_progress, save_every=args.save_every, save_path=args.out
+    base, model_cfg = CONFIGS[args.config]
+    changes = {
+        k: v
+        for k, v in {
+            "epochs": args.epochs,
+            "batch_size": args.batch_size,
+            "lr": args.lr,
+            "n_points": args.n_points,
+            "seed": args.seed,
+        }.items()
+        if v is not None
+    }
+    if args.force_loss:
+        changes["weights"] = dataclasses.replace(base.weights, force_loss=args.force_loss)
+    cfg = dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    samples = load_training_samples(shards, verify=args.verify, workers=args.workers, log=log)
+    train, val = split_by_object(samples, args.val_fraction, seed=args.seed)
+    log(
+        f"{len(samples)} samples from {len(shards)} shards: {len(train)} train, {len(val)} "
+        f"validation ({len({s.object for s in val})} held-out objects)"
     )
-    save_checkpoint(args.out, res.model, res.bins)
-    summary = {"samples": len(samples), "shards": len(shards), "final": res.history[-1]}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    csv = args.csv or args.out.with_suffix(".csv")
+    try:
+        res = train_generator(
+            train, cfg, model_cfg, on_epoch=print_progress, save_every=args.save_every,
+            save_path=args.out, val_samples=val, csv_path=csv, resume=args.resume,
+        )  # fmt: skip
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"forcegrasp train: {exc}", file=sys.stderr)
+        return 2
+    summary = {
+        "samples": len(samples),
+        "train": len(train),
+        "validation": len(val),
+        "shards": len(shards),
+        "config": args.config,
+        "csv": str(csv),
+        "final": res.history[-1] if res.history else None,
+    }
     print(json.dumps(summary, indent=2))
     return 0

@@ -16,7 +16,7 @@ from torch import nn
 from forcegrasp.model.hand.constants import NUM_PARTS
 
 from .cvae import StageCVAE, kl_divergence, reparameterise
-from .pointnet2 import PointNet2, PointNet2Config
+from .pointnet2 import Grouping, PointNet2, PointNet2Config
 
 
 @dataclass(frozen=True)
@@ -69,14 +69,16 @@ class ForceAwareGenerator(nn.Module):
         contact: torch.Tensor,
         part: torch.Tensor,
         force_onehot: torch.Tensor,
+        grouping: Grouping | None = None,
     ) -> GeneratorOutput:
         """Training pass (teacher forcing): reconstruct the ground-truth maps.
 
         Args:
             points: (B, N, 3) metres, centred on the centre of mass. normals: (B, N, 3).
             contact: (B, N) in [0, 1]. part: (B, N) long 0..15. force_onehot: (B, N, S).
+            grouping: ``self.backbone.grouping(points)`` computed beforehand (cached), or None.
         """
-        feats, _ = self.backbone(points, normals)
+        feats, _ = self.backbone(points, normals, grouping)
         c_in = contact.unsqueeze(-1)
         p_in = F.one_hot(part, self.config.num_parts).to(feats.dtype)
         mu1, lv1 = self.contact_vae.encode(feats, None, c_in)

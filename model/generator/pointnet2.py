@@ -3,6 +3,11 @@
 The authors' configuration (PROTOCOL.md): 2048 surface points with normals, CoM-centred;
 SA(512 points, r 0.2, k 32, [64, 128]); SA(128 points, r 0.4, k 64, [128, 256]); SA(group all,
 [256, 512]); feature propagation back to 64-d per point. Radii are in metres (objects are in metres).
+
+Sampling (farthest points), grouping (ball query) and the interpolation neighbours depend only on
+the points, not on the weights: ``PointNet2.grouping(points)`` computes them once as a
+:class:`Grouping`, which a trainer keeps per object-rotation and passes back to ``forward``
+(``Grouping.take`` gathers a batch of them). The result is the same as without it.
 """
 
 from __future__ import annotations
@@ -65,14 +70,28 @@ class SetAbstraction(nn.Module):
         self.n_centres, self.radius, self.k = n_centres, radius, k
         self.mlp = _mlp([in_ch + 3, *mlp])
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``xyz (B, N, 3)``, ``feats (B, N, C)`` -> centres ``(B, M, 3)``, features ``(B, M, C')``."""
+    def indices(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Centre indices ``(B, M)`` and group indices ``(B, M, k)`` into ``xyz (B, N, 3)``."""
+        assert self.n_centres is not None
+        centre_idx = farthest_point_sample(xyz, self.n_centres)
+        return centre_idx, ball_query(xyz, gather(xyz, centre_idx), self.radius, self.k)
+
+    def forward(
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor,
+        idx: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``xyz (B, N, 3)``, ``feats (B, N, C)`` -> centres ``(B, M, 3)``, features ``(B, M, C')``.
+
+        ``idx``: ``indices(xyz)`` computed beforehand (cached), or None to compute them here."""
         if self.n_centres is None:
             centres = xyz.new_zeros(xyz.shape[0], 1, 3)
             grouped = torch.cat([xyz, feats], -1).unsqueeze(1)  # (B, 1, N, 3 + C)
         else:
-            centres = gather(xyz, farthest_point_sample(xyz, self.n_centres))
-            idx = ball_query(xyz, centres, self.radius, self.k)
+            centre_idx, idx_g = idx if idx is not None else self.indices(xyz)
+            centres = gather(xyz, centre_idx)
+            idx = idx_g
             rel = gather(xyz, idx) - centres.unsqueeze(2)
             grouped = torch.cat([rel, gather(feats, idx)], -1)  # (B, M, k, 3 + C)
         return centres, self.mlp(grouped).max(dim=2).values
@@ -91,17 +110,56 @@ class FeaturePropagation(nn.Module):
         coarse_xyz: torch.Tensor,
         fine_feats: torch.Tensor | None,
         coarse_feats: torch.Tensor,
+        nn: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
+        """``nn``: ``interpolation_neighbours(fine_xyz, coarse_xyz)`` computed beforehand, or None."""
         if coarse_xyz.shape[1] == 1:
             interp = coarse_feats.expand(-1, fine_xyz.shape[1], -1)
         else:
-            d = torch.cdist(fine_xyz, coarse_xyz)
-            dk, ik = d.topk(3, dim=-1, largest=False)
-            w = 1.0 / (dk + 1e-8)
-            w = w / w.sum(-1, keepdim=True)
+            ik, w = nn if nn is not None else interpolation_neighbours(fine_xyz, coarse_xyz)
             interp = (gather(coarse_feats, ik) * w.unsqueeze(-1)).sum(2)
         x = interp if fine_feats is None else torch.cat([interp, fine_feats], -1)
         return self.mlp(x)
+
+
+@dataclass
+class Grouping:
+    """The point-only index work of one forward pass, for B point sets of N points.
+
+    Attributes (long indices unless said): ``sa1_centres (B, M1)`` into the points,
+    ``sa1_groups (B, M1, k1)`` into the points, ``sa2_centres (B, M2)`` and ``sa2_groups (B, M2, k2)``
+    into the SA1 centres, ``fp2_idx``/``fp2_w (B, M1, 3)`` (SA2 centres nearest each SA1 centre and
+    their float inverse-distance weights), ``fp1_idx``/``fp1_w (B, N, 3)`` (SA1 centres nearest each
+    point).
+    """
+
+    sa1_centres: torch.Tensor
+    sa1_groups: torch.Tensor
+    sa2_centres: torch.Tensor
+    sa2_groups: torch.Tensor
+    fp2_idx: torch.Tensor
+    fp2_w: torch.Tensor
+    fp1_idx: torch.Tensor
+    fp1_w: torch.Tensor
+
+    def take(self, rows: torch.Tensor) -> Grouping:
+        """The groupings of batch rows ``rows (B',)``."""
+        return Grouping(**{k: v[rows] for k, v in self.__dict__.items()})
+
+    @staticmethod
+    def cat(parts: Sequence[Grouping]) -> Grouping:
+        return Grouping(**{k: torch.cat([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
+
+
+def interpolation_neighbours(
+    fine_xyz: torch.Tensor, coarse_xyz: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The 3 nearest coarse points of each fine point and their normalised inverse-distance weights:
+    ``(B, F, 3)`` long, ``(B, F, 3)``."""
+    d = torch.cdist(fine_xyz, coarse_xyz)
+    dk, ik = d.topk(3, dim=-1, largest=False)
+    w = 1.0 / (dk + 1e-8)
+    return ik, w / w.sum(-1, keepdim=True)
 
 
 @dataclass(frozen=True)
@@ -124,14 +182,29 @@ class PointNet2(nn.Module):
         self.fp2 = FeaturePropagation(256 + 128, [256, 128])
         self.fp1 = FeaturePropagation(128 + 3, [128, c.out_dim])
 
+    @torch.no_grad()
+    def grouping(self, points: torch.Tensor) -> Grouping:
+        """The sampling, grouping and interpolation indices of ``points (B, N, 3)`` (no weights)."""
+        c1, g1 = self.sa1.indices(points)
+        x1 = gather(points, c1)
+        c2, g2 = self.sa2.indices(x1)
+        x2 = gather(x1, c2)
+        i2, w2 = interpolation_neighbours(x1, x2)
+        i1, w1 = interpolation_neighbours(points, x1)
+        return Grouping(c1, g1, c2, g2, i2, w2, i1, w1)
+
     def forward(
-        self, points: torch.Tensor, normals: torch.Tensor
+        self, points: torch.Tensor, normals: torch.Tensor, grouping: Grouping | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``points (B, N, 3)`` metres (CoM-centred), ``normals (B, N, 3)`` -> ``(B, N, D)``, ``(B, 512)``."""
-        x1, f1 = self.sa1(points, normals)
-        x2, f2 = self.sa2(x1, f1)
+        """``points (B, N, 3)`` metres (CoM-centred), ``normals (B, N, 3)`` -> ``(B, N, D)``, ``(B, 512)``.
+
+        ``grouping``: ``self.grouping(points)`` computed beforehand (e.g. cached per object), or None.
+        """
+        gr = grouping if grouping is not None else self.grouping(points)
+        x1, f1 = self.sa1(points, normals, (gr.sa1_centres, gr.sa1_groups))
+        x2, f2 = self.sa2(x1, f1, (gr.sa2_centres, gr.sa2_groups))
         x3, f3 = self.sa3(x2, f2)
         g2 = self.fp3(x2, x3, f2, f3)
-        g1 = self.fp2(x1, x2, f1, g2)
-        g0 = self.fp1(points, x1, normals, g1)
+        g1 = self.fp2(x1, x2, f1, g2, (gr.fp2_idx, gr.fp2_w))
+        g0 = self.fp1(points, x1, normals, g1, (gr.fp1_idx, gr.fp1_w))
         return g0, f3[:, 0]

@@ -2,7 +2,9 @@
 
 Paper / authors' configuration: Adam, lr 1e-3, 100 epochs; KL weight ramped over the first epoch;
 force bins fitted on the training forces (mu, sigma of log F). A checkpoint is one ``torch.save``'d
-dict: ``state_dict``, ``config`` (GeneratorConfig as a dict), ``bins`` (ForceBins.to_dict()).
+dict: ``state_dict``, ``config`` (GeneratorConfig as a dict), ``bins`` (ForceBins.to_dict()) and,
+when written by a training run, ``train_state`` (epoch, optimiser, random states, history) so that
+``train_generator(..., resume=True)`` continues it. ``CONFIGS`` holds the named recipes.
 """
 
 from __future__ import annotations
@@ -22,38 +24,133 @@ from forcegrasp.model.force_bins import ForceBins
 
 from .losses import LossWeights, generator_loss, kl_weight
 from .network import ForceAwareGenerator, GeneratorConfig
-from .pointnet2 import PointNet2Config
+from .pointnet2 import Grouping, PointNet2Config
 
 
 @dataclass(frozen=True)
 class TrainConfig:
+    """Optimisation settings. ``n_points``: train on the first ``n_points`` samples of each object
+    (the samples are drawn i.i.d. by area, so the first n are an area-weighted sample of n); None
+    keeps them all. ``cache_grouping``: compute PointNet++'s sampling and grouping once per
+    object-rotation (``LabelledSample.geometry_key``) instead of at every step (same result)."""
+
     epochs: int = 100
     batch_size: int = 8
     lr: float = 1e-3
     seed: int = 0
     weights: LossWeights = LossWeights()
+    n_points: int | None = None
+    cache_grouping: bool = True
+
+
+# Named recipes: (training settings, network). "paper": the authors' configuration (PROTOCOL.md).
+# "cpu": for a 2-core machine: 1024 points, narrower layers and fewer centres, cross-entropy force
+# loss (the trial runs' choice: it learned the bins where L1 on bin vectors barely moved, see
+# tests/test_generator.py). Its time to the best validation loss is not measured yet.
+CONFIGS: dict[str, tuple[TrainConfig, GeneratorConfig]] = {
+    "paper": (TrainConfig(), GeneratorConfig()),
+    "cpu": (
+        TrainConfig(
+            epochs=40, batch_size=16, lr=1e-3, n_points=1024, weights=LossWeights(force_loss="ce")
+        ),
+        GeneratorConfig(hidden=64, pointnet=PointNet2Config(sa1=(256, 0.2, 32), sa2=(64, 0.4, 32))),
+    ),
+}
 
 
 @dataclass
 class TrainResult:
     model: ForceAwareGenerator
     bins: ForceBins
-    history: list[dict[str, float]]  # one row per epoch: mean loss and terms
+    history: list[
+        dict[str, float]
+    ]  # one row per epoch: mean loss and terms (val_* with validation)
 
 
-def _stack(samples: Sequence[LabelledSample], bins: ForceBins) -> dict[str, torch.Tensor]:
+def _stack(
+    samples: Sequence[LabelledSample], bins: ForceBins, n_points: int | None = None
+) -> dict[str, torch.Tensor]:
+    n = n_points or min(len(s.points) for s in samples)
+    if any(len(s.points) < n for s in samples):
+        raise ValueError(f"every sample needs at least {n} points")
     t = {
-        "points": torch.as_tensor(np.stack([s.points for s in samples]), dtype=torch.float32),
-        "normals": torch.as_tensor(np.stack([s.normals for s in samples]), dtype=torch.float32),
-        "contact": torch.as_tensor(np.stack([s.contact for s in samples]), dtype=torch.float32),
-        "part": torch.as_tensor(np.stack([s.part for s in samples]), dtype=torch.long),
-        "force": torch.as_tensor(np.stack([s.force for s in samples]), dtype=torch.float32),
+        "points": torch.as_tensor(np.stack([s.points[:n] for s in samples]), dtype=torch.float32),
+        "normals": torch.as_tensor(np.stack([s.normals[:n] for s in samples]), dtype=torch.float32),
+        "contact": torch.as_tensor(np.stack([s.contact[:n] for s in samples]), dtype=torch.float32),
+        "part": torch.as_tensor(np.stack([s.part[:n] for s in samples]), dtype=torch.long),
+        "force": torch.as_tensor(np.stack([s.force[:n] for s in samples]), dtype=torch.float32),
         "weight": torch.as_tensor([s.weight for s in samples], dtype=torch.float32),
     }
     onehot = bins.encode(t["force"])
     assert isinstance(onehot, torch.Tensor)
     t["force_onehot"] = onehot.to(torch.float32)
     return t
+
+
+class GroupingCache:
+    """PointNet++ groupings per object-rotation: samples with the same ``geometry_key`` (same
+    points) share one, computed on first use (``PointNet2.grouping``)."""
+
+    def __init__(self, model: ForceAwareGenerator, points: torch.Tensor, keys: np.ndarray):
+        self.model, self.points, self.keys = model, points, keys
+        self._by_key: dict[int, Grouping] = {}
+
+    def take(self, rows: torch.Tensor) -> Grouping:
+        """The grouping of each sample of ``rows``."""
+        ks = self.keys[rows.numpy()]
+        missing = sorted({int(k) for k in ks} - set(self._by_key))
+        if missing:
+            first = {int(k): int(np.flatnonzero(self.keys == k)[0]) for k in missing}
+            g = self.model.backbone.grouping(self.points[[first[k] for k in missing]])
+            for j, k in enumerate(missing):
+                self._by_key[k] = g.take(torch.tensor([j]))
+        return Grouping.cat([self._by_key[int(k)] for k in ks])
+
+
+def _keys(samples: Sequence[LabelledSample]) -> np.ndarray:
+    from forcegrasp.model.data.reader import geometry_index
+
+    return geometry_index(samples)
+
+
+def _batch_loss(
+    model: ForceAwareGenerator,
+    bins: ForceBins,
+    b: dict[str, torch.Tensor],
+    grouping: Grouping | None,
+    kl_w: float,
+    weights: LossWeights,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    out = model(b["points"], b["normals"], b["contact"], b["part"], b["force_onehot"], grouping)
+    return generator_loss(
+        out, bins, b["points"], b["normals"], b["contact"], b["part"], b["force"],
+        b["weight"], kl_w, weights,
+    )  # fmt: skip
+
+
+def evaluate_loss(
+    model: ForceAwareGenerator,
+    bins: ForceBins,
+    data: dict[str, torch.Tensor],
+    cfg: TrainConfig,
+    cache: GroupingCache | None = None,
+) -> dict[str, float]:
+    """Mean loss and terms over ``data`` (no gradient; the full KL weight; the cVAE draws from a
+    fixed seed, so the number is the same every time for the same weights)."""
+    n = int(data["points"].shape[0])
+    sums: dict[str, float] = {}
+    batches = 0
+    with torch.random.fork_rng(devices=[]), torch.no_grad():
+        torch.manual_seed(cfg.seed + 1)
+        for start in range(0, n, cfg.batch_size):
+            idx = torch.arange(start, min(n, start + cfg.batch_size))
+            b = {k: v[idx] for k, v in data.items()}
+            gr = cache.take(idx) if cache is not None else None
+            loss, terms = _batch_loss(model, bins, b, gr, cfg.weights.kl_end, cfg.weights)
+            for k, v in {"loss": float(loss), **terms}.items():
+                sums[k] = sums.get(k, 0.0) + v
+            batches += 1
+    return {k: v / max(1, batches) for k, v in sums.items()}
 
 
 def train_generator(
@@ -64,40 +161,74 @@ def train_generator(
     on_epoch: Callable[[int, dict[str, float]], None] | None = None,
     save_every: int = 0,
     save_path: str | Path | None = None,
+    val_samples: Sequence[LabelledSample] = (),
+    csv_path: str | Path | None = None,
+    resume: bool = False,
 ) -> TrainResult:
-    """Train a generator on labelled samples (all with the same number of points N).
+    """Train a generator on labelled samples.
 
     ``bins`` default: fitted on the samples' forces. ``on_epoch(epoch, row)`` reports progress.
-    ``save_every`` > 0 with ``save_path``: write a checkpoint every that many epochs, so a long run
-    that is stopped keeps its progress.
+    ``save_every`` > 0 with ``save_path``: write a checkpoint every that many epochs (with the
+    optimiser and random states, so ``resume`` continues exactly where it stopped; the result is
+    the same as an uninterrupted run). ``val_samples`` (e.g. ``reader.split_by_object``): their loss
+    is computed after every epoch (``val_*`` columns), and the best one so far is also saved as
+    ``<save_path stem>.best.pt``. ``csv_path``: one row per epoch appended (loss terms, seconds).
     """
+    import time
+
     cfg = config or TrainConfig()
     if not samples:
         raise ValueError("no training samples")
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
+    state: dict[str, Any] | None = None
+    if resume:
+        if save_path is None or not Path(save_path).exists():
+            raise FileNotFoundError(f"nothing to resume: no checkpoint at {save_path}")
+        ckpt = torch.load(save_path, map_location="cpu", weights_only=True)
+        state = ckpt.get("train_state")
+        if state is None:
+            raise ValueError(f"{save_path} holds no training state (written by an older version)")
+        bins = ForceBins.from_dict(ckpt["bins"])
+        model = _model_from(ckpt)
+        model.train()
+    else:
+        model = ForceAwareGenerator(model_config)
     if bins is None:
         bins = ForceBins.fit(
             np.concatenate([s.force for s in samples]), np.concatenate([s.contact for s in samples])
         )
-    model = ForceAwareGenerator(model_config)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    data = _stack(samples, bins)
+    data = _stack(samples, bins, cfg.n_points)
+    cache = GroupingCache(model, data["points"], _keys(samples)) if cfg.cache_grouping else None
+    val_data = _stack(val_samples, bins, cfg.n_points) if val_samples else None
+    val_cache = (
+        GroupingCache(model, val_data["points"], _keys(val_samples))
+        if val_data is not None and cfg.cache_grouping
+        else None
+    )
     n = len(samples)
     steps_per_epoch = max(1, int(np.ceil(n / cfg.batch_size)))
-    step = 0
+    step, first_epoch = 0, 0
     history: list[dict[str, float]] = []
-    for epoch in range(cfg.epochs):
+    best = float("inf")
+    if state is not None:
+        opt.load_state_dict(state["optimizer"])
+        step, first_epoch = int(state["step"]), int(state["epoch"])
+        history = [dict(r) for r in state["history"]]
+        best = float(state.get("best_val", best))
+        rng.bit_generator.state = state["numpy_rng"]
+        torch.set_rng_state(state["torch_rng"])
+    for epoch in range(first_epoch, cfg.epochs):
+        t0 = time.perf_counter()
         order = rng.permutation(n)
         sums: dict[str, float] = {}
         for start in range(0, n, cfg.batch_size):
             idx = torch.as_tensor(order[start : start + cfg.batch_size])
             b = {k: v[idx] for k, v in data.items()}
-            out = model(b["points"], b["normals"], b["contact"], b["part"], b["force_onehot"])
-            loss, terms = generator_loss(
-                out, bins, b["points"], b["normals"], b["contact"], b["part"], b["force"],
-                b["weight"], kl_weight(step, steps_per_epoch, cfg.weights), cfg.weights,
-            )  # fmt: skip
+            gr = cache.take(idx) if cache is not None else None
+            kl_w = kl_weight(step, steps_per_epoch, cfg.weights)
+            loss, terms = _batch_loss(model, bins, b, gr, kl_w, cfg.weights)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -105,24 +236,102 @@ def train_generator(
             for k, v in {"loss": float(loss.detach()), **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v
         row = {k: v / steps_per_epoch for k, v in sums.items()}
+        if val_data is not None:
+            row.update(
+                {
+                    f"val_{k}": v
+                    for k, v in evaluate_loss(model, bins, val_data, cfg, val_cache).items()
+                }
+            )
+        row["seconds"] = time.perf_counter() - t0
         history.append(row)
         if on_epoch is not None:
             on_epoch(epoch, row)
+        if csv_path is not None:
+            _append_csv(csv_path, epoch + 1, row)
+        if save_path is not None and val_data is not None and row["val_loss"] < best:
+            best = row["val_loss"]
+            save_checkpoint(_best_path(save_path), model, bins)
         if save_every > 0 and save_path is not None and (epoch + 1) % save_every == 0:
-            save_checkpoint(save_path, model, bins)
+            now = _train_state(epoch + 1, step, opt, history, best, rng, cfg)
+            save_checkpoint(save_path, model, bins, now)
+    if save_path is not None:  # the end: weights plus the state to go on with more epochs
+        end = _train_state(max(first_epoch, cfg.epochs), step, opt, history, best, rng, cfg)
+        save_checkpoint(save_path, model, bins, end)
     return TrainResult(model, bins, history)
 
 
-def save_checkpoint(path: str | Path, model: ForceAwareGenerator, bins: ForceBins) -> None:
-    torch.save(
-        {
-            "state_dict": model.state_dict(),
-            "config": dataclasses.asdict(model.config),
-            "bins": bins.to_dict(),
-            "format": "forcegrasp-generator/1",
-        },
-        path,
-    )
+def _train_state(
+    epoch: int,
+    step: int,
+    opt: torch.optim.Optimizer,
+    history: list[dict[str, float]],
+    best: float,
+    rng: np.random.Generator,
+    cfg: TrainConfig,
+) -> dict[str, Any]:
+    """What ``resume`` needs to go on exactly as an uninterrupted run would."""
+    return {
+        "epoch": epoch,
+        "step": step,
+        "optimizer": opt.state_dict(),
+        "history": history,
+        "best_val": best,
+        "numpy_rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(),
+        "config": _jsonable(dataclasses.asdict(cfg)),
+    }
+
+
+def _best_path(path: str | Path) -> Path:
+    p = Path(path)
+    return p.with_name(f"{p.stem}.best{p.suffix or '.pt'}")
+
+
+def _jsonable(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {str(k): _jsonable(v) for k, v in d.items()}
+    if isinstance(d, list | tuple):
+        return [_jsonable(v) for v in d]
+    return d
+
+
+def _append_csv(path: str | Path, epoch: int, row: dict[str, float]) -> None:
+    """One line per epoch; the header (``epoch`` then the row's keys) when the file is new."""
+    import csv
+
+    p = Path(path)
+    new = not p.exists() or p.stat().st_size == 0
+    cols = ["epoch", *row.keys()]
+    with open(p, "a", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        if new:
+            w.writerow(cols)
+        w.writerow([epoch, *(f"{v:.6g}" for v in row.values())])
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: ForceAwareGenerator,
+    bins: ForceBins,
+    train_state: dict[str, Any] | None = None,
+) -> None:
+    """Write the checkpoint atomically (a temporary file, then a rename): a kill while saving
+    leaves the previous checkpoint whole. ``train_state``: what ``resume`` needs."""
+    import os
+
+    ckpt: dict[str, Any] = {
+        "state_dict": model.state_dict(),
+        "config": dataclasses.asdict(model.config),
+        "bins": bins.to_dict(),
+        "format": "forcegrasp-generator/1",
+    }
+    if train_state is not None:
+        ckpt["train_state"] = train_state
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.tmp")
+    torch.save(ckpt, tmp)
+    os.replace(tmp, p)
 
 
 def load_checkpoint(path: str | Path) -> tuple[ForceAwareGenerator, ForceBins]:
@@ -130,13 +339,18 @@ def load_checkpoint(path: str | Path) -> tuple[ForceAwareGenerator, ForceBins]:
     ckpt: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=True)
     if ckpt.get("format") != "forcegrasp-generator/1":
         raise ValueError(f"{path}: not a forcegrasp generator checkpoint")
+    model = _model_from(ckpt)
+    model.eval()
+    return model, ForceBins.from_dict(ckpt["bins"])
+
+
+def _model_from(ckpt: dict[str, Any]) -> ForceAwareGenerator:
     cfg = dict(ckpt["config"])
     pn = cfg.pop("pointnet")
     pointnet = PointNet2Config(sa1=tuple(pn["sa1"]), sa2=tuple(pn["sa2"]), out_dim=pn["out_dim"])
     model = ForceAwareGenerator(GeneratorConfig(**cfg, pointnet=pointnet))
     model.load_state_dict(ckpt["state_dict"])
-    model.eval()
-    return model, ForceBins.from_dict(ckpt["bins"])
+    return model
 
 
 def print_progress(epoch: int, row: dict[str, float]) -> None:

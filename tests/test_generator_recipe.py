@@ -1,0 +1,87 @@
+"""The CPU training recipe's pieces: cached PointNet++ grouping (same result), validation by
+object, the per-epoch CSV, periodic checkpoints and a resume that equals an uninterrupted run."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import torch
+from test_generator import SMALL, _sphere_sample
+
+from forcegrasp.model.contact import ForceBins
+from forcegrasp.model.generator import ForceAwareGenerator
+from forcegrasp.model.generator.train import CONFIGS, TrainConfig, train_generator
+
+
+def test_cached_grouping_gives_the_same_forward_pass() -> None:
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(SMALL)
+    s = _sphere_sample(0)
+    p = torch.as_tensor(s.points)[None].repeat(2, 1, 1)
+    n = torch.as_tensor(s.normals)[None].repeat(2, 1, 1)
+    c = torch.as_tensor(s.contact)[None].repeat(2, 1)
+    part = torch.as_tensor(s.part)[None].repeat(2, 1)
+    f = ForceBins().encode(torch.as_tensor(s.force))[None].repeat(2, 1, 1)
+    assert isinstance(f, torch.Tensor)
+    gr = model.backbone.grouping(p[:1]).take(torch.tensor([0, 0]))
+    torch.manual_seed(1)
+    a = model(p, n, c, part, f)
+    torch.manual_seed(1)
+    b = model(p, n, c, part, f, gr)
+    assert torch.equal(a.contact, b.contact) and torch.equal(a.force_logits, b.force_logits)
+
+
+def test_resumed_training_equals_an_uninterrupted_run(tmp_path) -> None:
+    samples = [_sphere_sample(i) for i in range(4)]
+    cfg = TrainConfig(epochs=3, batch_size=2, lr=3e-3, seed=5)
+    whole = train_generator(samples, cfg, SMALL, save_path=tmp_path / "a.pt")
+    part = train_generator(
+        samples, dataclasses.replace(cfg, epochs=2), SMALL, save_path=tmp_path / "b.pt"
+    )
+    assert len(part.history) == 2
+    resumed = train_generator(samples, cfg, SMALL, save_path=tmp_path / "b.pt", resume=True)
+    assert [r["loss"] for r in resumed.history] == [r["loss"] for r in whole.history]
+    for k, v in whole.model.state_dict().items():
+        assert torch.equal(v, resumed.model.state_dict()[k]), k
+
+
+def test_validation_csv_and_best_checkpoint(tmp_path) -> None:
+    train = [_sphere_sample(i) for i in range(4)]
+    val = [_sphere_sample(10 + i) for i in range(2)]
+    cfg = TrainConfig(epochs=12, batch_size=4, lr=3e-3)
+    res = train_generator(
+        train, cfg, SMALL, val_samples=val, csv_path=tmp_path / "log.csv",
+        save_path=tmp_path / "gen.pt", save_every=4,
+    )  # fmt: skip
+    rows = list(csv.DictReader(open(tmp_path / "log.csv")))
+    assert [int(r["epoch"]) for r in rows] == list(range(1, 13))
+    assert {"loss", "val_loss", "val_contact", "seconds"} <= set(rows[0])
+    # the loss goes down on the training batch and on the held-out spheres (same task)
+    assert float(rows[-1]["loss"]) < float(rows[0]["loss"])
+    assert float(rows[-1]["val_loss"]) < float(rows[0]["val_loss"])
+    assert (tmp_path / "gen.best.pt").exists() and (tmp_path / "gen.pt").exists()
+    assert res.history[-1]["val_loss"] == float(rows[-1]["val_loss"]) or abs(
+        res.history[-1]["val_loss"] - float(rows[-1]["val_loss"])
+    ) < 1e-5 * abs(res.history[-1]["val_loss"])
+
+
+def test_cpu_recipe_is_smaller_and_learns_on_a_fixed_batch() -> None:
+    cpu_train, cpu_net = CONFIGS["cpu"]
+    paper_net = CONFIGS["paper"][1]
+
+    def params(cfg) -> int:  # type: ignore[no-untyped-def]
+        return sum(p.numel() for p in ForceAwareGenerator(cfg).parameters())
+
+    def grouped(cfg) -> int:  # type: ignore[no-untyped-def]  # points the SA MLPs run on
+        return cfg.pointnet.sa1[0] * cfg.pointnet.sa1[2] + cfg.pointnet.sa2[0] * cfg.pointnet.sa2[2]
+
+    assert params(cpu_net) < params(paper_net) and grouped(cpu_net) < 0.5 * grouped(paper_net)
+    assert cpu_train.n_points == 1024 and cpu_train.weights.force_loss == "ce"
+    # the recipe's training settings on a small batch (fewer points, the small test network)
+    samples = [_sphere_sample(i) for i in range(4)]
+    cfg = dataclasses.replace(cpu_train, epochs=25, batch_size=4, n_points=128, lr=3e-3)
+    hist = train_generator(samples, cfg, SMALL).history
+    # measured: loss 6.61 -> 5.45, part 2.75 -> 1.39 (seeded, so the same every run)
+    assert hist[-1]["loss"] < 0.9 * hist[0]["loss"], (hist[0], hist[-1])
+    assert hist[-1]["part"] < 0.7 * hist[0]["part"], (hist[0], hist[-1])
