@@ -9,7 +9,7 @@ import dataclasses
 import torch
 from test_generator import SMALL, _sphere_sample
 
-from forcegrasp.model.contact import ForceBins
+from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.generator.train import CONFIGS, TrainConfig, train_generator
 
