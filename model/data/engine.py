@@ -131,6 +131,7 @@ def run_units(
         # Opened per result: ``pack`` replaces the staging file, so no descriptor may outlive it.
         with folder.writer() as writer:
             writer.write(res)
+        folder.log_unit(res)
         report.cpu_s += float(res.get("cpu_s") or 0.0)
         if res.get("ok"):
             report.built += 1

@@ -4,6 +4,8 @@ Layout of ``<folder>``:
 
 - ``shard-00000.npz``, ``shard-00001.npz``, ...: packed records (``records.save_shard``), never
   rewritten once written (a later build adds new shards, which keeps git history small);
+- ``units.jsonl``: one short line per unit run (id, ok, seconds, CPU seconds and their split into
+  synthesis, labelling and maps, samples): the build's own timing record, never read back;
 - ``staging.jsonl``: one JSON line per finished unit (``{"id", "ok", "records", "meta", ...}``, or
   ``"ok": false`` with ``"error"``), appended and fsync'ed a whole line at a time, as the labelling
   batch writes its results (``labelling.batch.ResultWriter``).
@@ -25,6 +27,7 @@ from typing import Any
 from forcegrasp.model.data.records import GraspRecord, load_shard, read_units, save_shard
 
 STAGING = "staging.jsonl"
+UNITS_LOG = "units.jsonl"
 SHARD_GLOB = "shard-*.npz"
 
 
@@ -87,6 +90,14 @@ class DatasetFolder:
 
         self.path.mkdir(parents=True, exist_ok=True)
         return ResultWriter(self.staging_path)
+
+    def log_unit(self, res: dict[str, Any]) -> None:
+        """Append the timing line of one unit result to ``units.jsonl``."""
+        line = {k: res.get(k) for k in ("id", "ok", "seconds", "cpu_s", "timings", "error")}
+        line["samples"] = len(res.get("records", []))
+        self.path.mkdir(parents=True, exist_ok=True)
+        with open(self.path / UNITS_LOG, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(line, separators=(",", ":")) + "\n")
 
     def staged_records(self) -> int:
         return sum(len(d.get("records", [])) for d in self.staged() if d.get("ok"))
@@ -176,4 +187,4 @@ class DatasetFolder:
         }
 
 
-__all__ = ["DatasetFolder", "PackResult", "SHARD_GLOB", "STAGING"]
+__all__ = ["DatasetFolder", "PackResult", "SHARD_GLOB", "STAGING", "UNITS_LOG"]

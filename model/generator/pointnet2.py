@@ -89,11 +89,10 @@ class SetAbstraction(nn.Module):
             centres = xyz.new_zeros(xyz.shape[0], 1, 3)
             grouped = torch.cat([xyz, feats], -1).unsqueeze(1)  # (B, 1, N, 3 + C)
         else:
-            centre_idx, idx_g = idx if idx is not None else self.indices(xyz)
+            centre_idx, group_idx = idx if idx is not None else self.indices(xyz)
             centres = gather(xyz, centre_idx)
-            idx = idx_g
-            rel = gather(xyz, idx) - centres.unsqueeze(2)
-            grouped = torch.cat([rel, gather(feats, idx)], -1)  # (B, M, k, 3 + C)
+            rel = gather(xyz, group_idx) - centres.unsqueeze(2)
+            grouped = torch.cat([rel, gather(feats, group_idx)], -1)  # (B, M, k, 3 + C)
         return centres, self.mlp(grouped).max(dim=2).values
 
 
