@@ -187,6 +187,12 @@ def test_build_resumes_packs_and_loses_nothing(tmp_path: Path) -> None:
     summary = folder.summary()
     assert summary["records"] == 8 and summary["units"] == 4 and summary["object_rotations"] == 4
     assert run_units(units, folder, log=None).built == 0
+    # the timing log: one line per unit run, its CPU split into parts that add up
+    lines = [json.loads(x) for x in (folder.path / "units.jsonl").read_text().splitlines()]
+    assert len(lines) == 4 and all(x["ok"] and x["samples"] == 2 for x in lines)
+    for x in lines:
+        parts = sum(x["timings"].values())
+        assert 0 < parts <= x["cpu_s"] + 0.05, x
     assert {r.unit for r in folder.records()} == {u.id for u in units}
 
 

@@ -216,6 +216,7 @@ def build_unit(
     )  # fmt: skip
     if timings is not None:
         timings["synth_cpu_s"] = time.process_time() - c0
+    c0 = time.process_time()
     if progress is not None:
         progress(0.5)
     h = res.hand

@@ -243,12 +243,12 @@ def train_generator(
                     for k, v in evaluate_loss(model, bins, val_data, cfg, val_cache).items()
                 }
             )
-        row["seconds"] = time.perf_counter() - t0
         history.append(row)
         if on_epoch is not None:
             on_epoch(epoch, row)
-        if csv_path is not None:
-            _append_csv(csv_path, epoch + 1, row)
+        if csv_path is not None:  # the CSV also has the epoch's time (kept out of the history,
+            # which is the same for the same seed)
+            _append_csv(csv_path, epoch + 1, {**row, "seconds": time.perf_counter() - t0})
         if save_path is not None and val_data is not None and row["val_loss"] < best:
             best = row["val_loss"]
             save_checkpoint(_best_path(save_path), model, bins)
