@@ -212,7 +212,7 @@ def build_unit(
     c0 = time.process_time()
     res = synthesize(
         obj, spec.grasps, (0.0, 0.0, -1.0), spec.seed, SynthConfig(**spec.synth),
-        layer=layer, progress=False,
+        layer=layer, progress=(lambda f: progress(0.5 * f)) if progress is not None else False,
     )  # fmt: skip
     if timings is not None:
         timings["synth_cpu_s"] = time.process_time() - c0
