@@ -17,6 +17,7 @@ travels to a process pool or a queue worker), ``build_unit`` makes its records. 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -159,8 +160,10 @@ def settings_used(spec: UnitSpec) -> dict[str, Any]:
     }
 
 
+@functools.lru_cache(maxsize=1)
 def _code_version() -> str:
-    """The package version and, when run from a git checkout, the commit."""
+    """The package version and, when run from a git checkout, the commit checked out when this
+    process first asked (the code it runs, even if the checkout moves on later)."""
     import subprocess
     from pathlib import Path
 
