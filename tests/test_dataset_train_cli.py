@@ -30,3 +30,11 @@ def test_dataset_then_train(tmp_path, capsys) -> None:
     assert main(["train", str(data), "--out", str(ckpt), "--epochs", "1", "--batch-size", "1"]) == 0
     model, bins = load_checkpoint(ckpt)
     assert bins.n_bins == 16 and sum(p.numel() for p in model.parameters()) > 0
+
+    # the cpu recipe, stopped after one epoch and resumed to two: one CSV row per epoch
+    cpu = ["train", str(data), "--out", str(tmp_path / "cpu.pt"), "--config", "cpu"]
+    assert main([*cpu, "--epochs", "1", "--batch-size", "1", "--n-points", "512"]) == 0
+    assert main([*cpu, "--epochs", "2", "--batch-size", "1", "--n-points", "512", "--resume"]) == 0
+    rows = (tmp_path / "cpu.csv").read_text().splitlines()
+    assert rows[0].startswith("epoch,loss") and [r.split(",")[0] for r in rows[1:]] == ["1", "2"]
+    assert load_checkpoint(tmp_path / "cpu.pt")[0].config.hidden == 64
