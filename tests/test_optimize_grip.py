@@ -205,3 +205,28 @@ def test_hold_check_rejects_a_grasp_that_falls_and_reranks(tray, layer):
     order = hold_checked_order(obj, both, recs, [0, 1], 1, down, cfg)
     assert order == [1, 0]
     assert recs[1]["energies"]["hold_held"] == 1.0 and recs[0]["energies"]["hold_held"] == 0.0
+
+
+def test_candidates_come_from_every_side_and_fit_the_local_size(layer):
+    from forcegrasp.model.optimize.candidates import grasp_types_for_width, make_candidates
+    from forcegrasp.model.optimize.config import v1_config
+    from forcegrasp.model.optimize.preshapes import hand_frame
+
+    assert set(grasp_types_for_width(0.02, 0.05)) <= {"precision_pinch", "tripod", "lateral_pinch"}
+    assert "power_wrap" in grasp_types_for_width(0.02, 0.15)  # a thin long handle
+    assert "precision_pinch" not in grasp_types_for_width(0.06, 0.1)
+    obj = _load(trimesh.creation.box(extents=(0.04, 0.06, 0.12)))
+    up = np.array([0.0, 0.0, 1.0])
+    n_h = hand_frame(layer).palm_normal.double().numpy()
+
+    def approach_cosines(cfg) -> np.ndarray:
+        from scipy.spatial.transform import Rotation
+
+        cands = make_candidates(obj, layer, 40, up, cfg, np.random.default_rng(0))
+        rots = Rotation.from_rotvec(np.stack([c.global_orient.double().numpy() for c in cands]))
+        return rots.apply(n_h) @ up  # palm normal = approach direction, against up
+
+    new = approach_cosines(SynthConfig())
+    assert (new < -0.5).any() and (np.abs(new) < 0.5).any() and (new > 0.85).any()
+    old = approach_cosines(v1_config())
+    assert (old > 0.1).all()  # the first synthesizer: from below or the side-below only
