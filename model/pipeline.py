@@ -37,7 +37,11 @@ from forcegrasp.model.methods.base import (
     set_hand_layer,
 )
 from forcegrasp.model.methods.force_aware import ForceAwareMethod, checkpoint_exists
-from forcegrasp.model.methods.physics import PhysicsCheckedMethod, PhysicsMethod
+from forcegrasp.model.methods.physics import (
+    PhysicsCheckedMethod,
+    PhysicsMethod,
+    PhysicsSupportMethod,
+)
 from forcegrasp.model.methods.reference import REFERENCE_METHODS, ReferenceMethod
 from forcegrasp.model.objects.types import GraspObject
 
@@ -208,6 +212,7 @@ def use_hand(mano_path: Any = None) -> str:
 def _register_builtins() -> None:
     register_method("physics", PhysicsMethod)
     register_method("physics-checked", PhysicsCheckedMethod)
+    register_method("physics-support", PhysicsSupportMethod)
     for name in REFERENCE_METHODS:
         register_method(name, _reference(name))
     _register_force_aware()
