@@ -26,7 +26,7 @@
 # environment:
 #   FORCEGRASP_IMAGE         image to build (default localhost/forcegrasp:cpu)
 #   FORCEGRASP_BASE_IMAGE    the base (default localhost/forcegrasp-base:bookworm-py3.11)
-#   FORCEGRASP_BUILD_CACHE   logs, wheelhouse, lock (default /var/cache/forcegrasp-build)
+#   FORCEGRASP_BUILD_CACHE   logs, wheelhouse (default /var/cache/forcegrasp-build)
 #   FORCEGRASP_DEBIAN_MIRROR Debian mirror for debootstrap (default: the one apt is configured with)
 #   FORCEGRASP_BUILD_NICE    niceness of the build (default 10: the machine is shared)
 #   PIP_FIND_LINKS           folder holding the torch CPU wheel (default /opt/wheels)
@@ -67,9 +67,10 @@ PYTHON=${PYTHON:-python3}
   || die "$PYTHON is not Python 3.11 (set PYTHON)"
 [ -d "$WHEELS" ] || die "no wheel folder $WHEELS (set PIP_FIND_LINKS to the folder with torch's CPU wheel)"
 mkdir -p "$CACHE/wheels"
-# One build at a time on this machine: they share the image name and the storage.
-exec 9>"$CACHE/lock"
-flock -w 3600 9 || die "another build-local.sh holds $CACHE/lock"
+# One build at a time on this machine (whatever their cache folder): they share the storage.
+LOCK=/tmp/forcegrasp-build-local.lock
+exec 9>"$LOCK"
+flock -w 3600 9 || die "another build-local.sh holds $LOCK"
 # What a killed run left (none is running: we hold the lock): build containers on the base, smoke
 # test containers (forcegrasp-local-*).
 buildah "${S[@]}" containers --format '{{.ContainerName}} {{.ImageName}}' 2>/dev/null \
