@@ -135,7 +135,9 @@ def test_compose_services_run_in_the_image_against_redis(tmp_path: Path) -> None
         hc = svc["redis"]["healthcheck"]["test"]
         assert hc[0] == "CMD"
         for _ in range(100):
-            ping = subprocess.run([*hc[1:], "-p", str(redis_port)], capture_output=True, text=True)
+            ping = subprocess.run(  # redis-cli's options go before its command
+                [hc[1], "-p", str(redis_port), *hc[2:]], capture_output=True, text=True
+            )
             if ping.stdout.strip() == "PONG":
                 break
             time.sleep(0.1)
