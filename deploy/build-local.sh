@@ -67,7 +67,8 @@ PYTHON=${PYTHON:-python3}
   || die "$PYTHON is not Python 3.11 (set PYTHON)"
 [ -d "$WHEELS" ] || die "no wheel folder $WHEELS (set PIP_FIND_LINKS to the folder with torch's CPU wheel)"
 mkdir -p "$CACHE/wheels"
-# One build at a time on this machine (whatever their cache folder): they share the storage.
+# One build at a time on this machine (whatever their cache folder): they share the storage; and
+# none while a test uses the image (tests/test_deploy_image.py holds this lock shared).
 LOCK=/tmp/forcegrasp-build-local.lock
 exec 9>"$LOCK"
 flock -w 3600 9 || die "another build-local.sh holds $LOCK"

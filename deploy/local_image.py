@@ -10,6 +10,8 @@ ENTRYPOINT + CMD (``forcegrasp serve``) on a free port, ``/v1/ready``, a mesh PO
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
@@ -22,11 +24,12 @@ import time
 import urllib.error
 import urllib.request
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
 STORAGE = ["--storage-driver", "vfs"]
-#: containers this module makes are named with this prefix, so leftovers can be found and removed
+#: containers this module makes are named with this prefix: build-local.sh removes leftovers
 PREFIX = "forcegrasp-local-"
 
 
@@ -45,6 +48,30 @@ def image_config(image: str) -> dict[str, Any]:
     """The image's Docker config: Entrypoint, Cmd, Env, User, WorkingDir, Healthcheck..."""
     out = buildah("inspect", "--type", "image", image, capture_output=True).stdout
     return dict(json.loads(out)["Docker"]["config"])
+
+
+#: build-local.sh holds this file locked (exclusive) while it builds; users of the image take it
+#: shared (``image_lock``) so that no build replaces the image or removes their containers under them
+LOCK_PATH = Path("/tmp/forcegrasp-build-local.lock")
+
+
+@contextlib.contextmanager
+def image_lock(timeout_s: float = 1800) -> Iterator[None]:
+    """Hold the build lock shared: wait (up to ``timeout_s``) for a running build to finish."""
+    with open(LOCK_PATH, "a") as f:
+        t0 = time.time()
+        while True:
+            try:
+                fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.time() - t0 > timeout_s:
+                    raise TimeoutError(f"{LOCK_PATH}: a build held it {timeout_s:.0f} s") from None
+                time.sleep(2)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 #: the image label build-local.sh sets: source_hash() of the tree the image was built from
@@ -84,14 +111,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-def remove_leftovers() -> None:
-    """Containers a previous (killed) run of this module left behind."""
-    out = buildah("containers", "--format", "{{.ContainerName}}", capture_output=True).stdout
-    for name in out.split():
-        if name.startswith(PREFIX):
-            subprocess.run(["buildah", *STORAGE, "rm", name], capture_output=True)
 
 
 class Container:
@@ -328,7 +347,6 @@ def say(msg: str) -> None:
 
 
 def smoke(image: str) -> int:
-    remove_leftovers()
     cfg = image_config(image)
     entry, cmd = list(cfg.get("Entrypoint") or []), list(cfg.get("Cmd") or [])
     hc = (cfg.get("Healthcheck") or {}).get("Test") or []

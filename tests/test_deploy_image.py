@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -85,15 +86,24 @@ def _wait_job(base_url: str, job_id: str, timeout_s: float) -> dict[str, Any]:
         time.sleep(0.5)
 
 
-def test_compose_services_run_in_the_image_against_redis(tmp_path: Path) -> None:
+@pytest.fixture
+def image() -> Iterator[str]:
+    """The image, with no build replacing it meanwhile (the build lock, shared)."""
+    with local_image.image_lock():
+        if (why := _skip_reason()) is not None:  # a build may have run while we waited
+            pytest.skip(why)
+        yield IMAGE
+
+
+def test_compose_services_run_in_the_image_against_redis(tmp_path: Path, image: str) -> None:
     compose = yaml.safe_load(COMPOSE.read_text())
     svc = compose["services"]
-    cfg = local_image.image_config(IMAGE)
+    cfg = local_image.image_config(image)
     entry = list(cfg["Entrypoint"])
 
     # the image compose names is the one built here (podman spells Docker's short name localhost/)
     for name in ("api", "worker"):
-        assert IMAGE in (svc[name]["image"], "localhost/" + svc[name]["image"]), svc[name]["image"]
+        assert image in (svc[name]["image"], "localhost/" + svc[name]["image"]), svc[name]["image"]
     assert svc["api"]["build"]["dockerfile"] == "deploy/Dockerfile"
     assert (COMPOSE.parent / svc["api"]["build"]["context"] / "deploy/Dockerfile").is_file()
 
@@ -152,7 +162,7 @@ def test_compose_services_run_in_the_image_against_redis(tmp_path: Path) -> None
             envs[name] = env
         assert envs["api"]["FORCEGRASP_WORKERS"] == "0"
 
-        with local_image.Container(IMAGE, add_hosts={"redis": "127.0.0.1"}) as c:
+        with local_image.Container(image, add_hosts={"redis": "127.0.0.1"}) as c:
             logs = {n: tmp_path / f"{n}.log" for n in ("api", "worker")}
             with open(logs["api"], "wb") as api_log, open(logs["worker"], "wb") as worker_log:
                 worker = c.start(
