@@ -104,6 +104,7 @@ if [ "$REBUILD_BASE" = 1 ] || ! image_exists "$BASE"; then
   say "making the base $BASE: debootstrap bookworm from $mirror (log $CACHE/debootstrap.log)"
   t0=$(date +%s)
   rootfs=$(mktemp -d "$CACHE/rootfs.XXXXXX")
+  chmod 755 "$rootfs" # it becomes the image's /: mktemp's 0700 would lock the image's user out
   trap 'rm -rf "$rootfs"' EXIT
   nice -n "$NICE" debootstrap --variant=minbase --include=python3,python3-venv \
     bookworm "$rootfs" "$mirror" >"$CACHE/debootstrap.log" 2>&1 \
