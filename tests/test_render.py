@@ -142,3 +142,22 @@ def test_benchmark_contact_sheet(tmp_path) -> None:
         benchmark_scenes(
             [{"object": "x", "rotation": np.eye(3), "hand_canonical": {"model": "mano"}}]
         )
+
+
+def test_scenes_of_a_millimetre_mesh_line_up_in_metres(tmp_path) -> None:
+    from forcegrasp.model.render.load import load_scenes
+
+    box = trimesh.creation.box((50.0, 60.0, 110.0))  # millimetres, off the origin
+    box.apply_translation([200.0, 0.0, 30.0])
+    mesh = tmp_path / "boxmm.stl"
+    box.export(mesh)
+    out = tmp_path / "run"
+    argv = ["generate", str(mesh), "--n", "1", "--method", "heuristic-wrap", "--out", str(out)]
+    assert main(argv) == 0
+    (s,) = load_scenes(out / "grasps.json", mesh)
+    lo, hi = s.object_vertices.min(0), s.object_vertices.max(0)
+    assert np.allclose(lo, [0.175, -0.03, -0.025], atol=1e-4)
+    assert np.allclose(hi, [0.225, 0.03, 0.085], atol=1e-4)
+    centre = s.hand_vertices.mean(0)
+    assert np.all(centre > lo - 0.05) and np.all(centre < hi + 0.05)  # the hand is at the box
+    assert len(s.contact_points) > 5
