@@ -24,6 +24,7 @@ import torch
 def main() -> int:
     from forcegrasp.model.evaluate import benchmark as bm
     from forcegrasp.model.evaluate.penetration import penetration_volume
+    from forcegrasp.model.methods.registry import benchmark_fn
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rotations", type=int, default=20)
@@ -64,7 +65,7 @@ def main() -> int:
             if not (row.score.penetration_volume_cm3 > 0.05):
                 continue
             obj = bm.load_benchmark_object(row.object, np.asarray(row.rotation))
-            hands, _ = bm.hands_from_method_output(bm.get_method(name)(obj, 1, _seed(row, args)))
+            hands, _ = bm.hands_from_method_output(benchmark_fn(name)(obj, 1, _seed(row, args)))
             t = time.perf_counter()
             g = penetration_volume(hands[0], obj, method="grid")
             tg = time.perf_counter() - t

@@ -8,17 +8,17 @@ origin; ``obj.scale_to_metres`` converts the caller's units to metres). Methods 
 points with ``to_input``. Caller-frame hands (``/v1/stability``, ``/v1/labels``) come in through
 ``hands_to_canonical``, the inverse.
 
-Methods register by name (``register_method``); the built-in ones (their adapters in
-``forcegrasp.model.methods``) register at import, ``force-aware`` when a generator checkpoint exists. ``load_methods`` loads each method's models once (the
+Methods register by name in the one registry (``forcegrasp.model.methods.registry``, re-exported
+here: ``register_method``, ``get_method``, ``method_names``, ``load_methods``), which the HO3D
+benchmark reads too; the built-in adapters live in ``forcegrasp.model.methods``. ``load_methods`` loads each method's models once (the
 service calls it at start).
 """
 
 from __future__ import annotations
 
 import math
-import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,13 +36,14 @@ from forcegrasp.model.methods.base import (
     hand_layer,
     set_hand_layer,
 )
-from forcegrasp.model.methods.force_aware import ForceAwareMethod, checkpoint_exists
-from forcegrasp.model.methods.physics import (
-    PhysicsCheckedMethod,
-    PhysicsMethod,
-    PhysicsSupportMethod,
+from forcegrasp.model.methods.registry import (
+    UnknownMethod,
+    get_method,
+    load_methods,
+    method_names,
+    register_method,
+    unregister_method,
 )
-from forcegrasp.model.methods.reference import REFERENCE_METHODS, ReferenceMethod
 from forcegrasp.model.objects.types import GraspObject
 
 __all__ = [
@@ -65,6 +66,7 @@ __all__ = [
     "register_method",
     "score_hands",
     "set_hand_layer",
+    "unregister_method",
     "use_hand",
 ]
 
@@ -129,58 +131,6 @@ class GenerationResult:
     canonical: CanonicalGrasps | None = field(default=None, repr=False)
 
 
-# ------------------------------------------------------------------------------------ the registry
-
-
-class UnknownMethod(KeyError):
-    pass
-
-
-_FACTORIES: dict[str, Callable[[], GraspMethod]] = {}
-_INSTANCES: dict[str, GraspMethod] = {}
-_LOCK = threading.Lock()
-
-
-def register_method(name: str, factory: Callable[[], GraspMethod]) -> None:
-    """Register ``factory() -> GraspMethod`` under ``name`` (replacing an earlier one)."""
-    with _LOCK:
-        _FACTORIES[name] = factory
-        _INSTANCES.pop(name, None)
-
-
-def method_names() -> list[str]:
-    return sorted(_FACTORIES)
-
-
-def get_method(name: str) -> GraspMethod:
-    """The loaded method ``name``. Raises ``UnknownMethod`` or ``MethodUnavailable``."""
-    with _LOCK:
-        if name not in _FACTORIES:
-            raise UnknownMethod(name)
-        inst = _INSTANCES.get(name)
-        if inst is None:
-            inst = _FACTORIES[name]()
-            inst.load()
-            _INSTANCES[name] = inst
-        return inst
-
-
-def load_methods(names: Sequence[str] | None = None) -> dict[str, str]:
-    """Load each method's models once. Returns name -> ``"loaded"`` or the reason it is not."""
-    status: dict[str, str] = {}
-    if names is None or "all" in names:
-        names = method_names()
-    for name in names:
-        try:
-            get_method(name)
-            status[name] = "loaded"
-        except UnknownMethod:
-            status[name] = f"unknown method (registered: {', '.join(method_names())})"
-        except Exception as e:  # missing module, missing checkpoint, ...
-            status[name] = f"unavailable: {type(e).__name__}: {e}"
-    return status
-
-
 def capabilities() -> dict[str, str | None]:
     """Whether the scores (``model.evaluate``) and force labels (``model.labelling``) can run:
     name -> None when available, else why not. Imports them once (the service calls it at start)."""
@@ -207,28 +157,6 @@ def use_hand(mano_path: Any = None) -> str:
 
     set_hand_layer(HandLayer.from_mano(mano_path) if mano_path is not None else None)
     return str(hand_layer().name)
-
-
-def _register_builtins() -> None:
-    register_method("physics", PhysicsMethod)
-    register_method("physics-checked", PhysicsCheckedMethod)
-    register_method("physics-support", PhysicsSupportMethod)
-    for name in REFERENCE_METHODS:
-        register_method(name, _reference(name))
-    _register_force_aware()
-
-
-def _reference(name: str) -> Callable[[], GraspMethod]:
-    return lambda: ReferenceMethod(name)
-
-
-def _register_force_aware() -> None:
-    """``force-aware`` is offered when a generator checkpoint exists (shipped or configured)."""
-    if checkpoint_exists():
-        register_method("force-aware", ForceAwareMethod)
-
-
-_register_builtins()
 
 
 def _np(x: Any) -> np.ndarray:

@@ -14,6 +14,7 @@ import trimesh
 
 from forcegrasp.model.evaluate import Report
 from forcegrasp.model.evaluate import benchmark as bm
+from forcegrasp.model.methods import registry
 
 TRAIN_OBJECT = "061_foam_brick"
 
@@ -45,19 +46,44 @@ def test_gravity_is_world_minus_z_after_rotation():
     np.testing.assert_allclose(g_file, bm.gravity_in_file_frame(r[1]), atol=1e-6)
 
 
-def test_registry():
-    names = bm.method_names()
-    assert "palm-under" in names and "heuristic-wrap" in names
+class _Empty:
+    """A method that makes no grasp (registered by the test below, then removed)."""
 
-    def mine(obj, n, seed):
-        return []
+    name = "test-empty"
 
-    bm.register_method("test-empty", mine)
-    assert bm.get_method("test-empty") is mine
-    with pytest.raises(ValueError):
-        bm.register_method("test-empty", mine, overwrite=False)
+    def load(self) -> None:
+        pass
+
+    def synthesize(self, obj, n, gravity, seed, progress):
+        raise RuntimeError("no grasp from test-empty")
+
+
+@pytest.fixture
+def empty_method():
+    registry.register_method("test-empty", _Empty)
+    yield "test-empty"
+    registry.unregister_method("test-empty")
+
+
+def test_the_benchmark_runs_the_pipelines_registry(empty_method):
+    from forcegrasp.model import pipeline
+
+    # one registry: the pipeline's names are the benchmark's
+    assert pipeline.register_method is registry.register_method
+    assert {"physics", "palm-under", "heuristic-wrap"} <= set(registry.method_names())
+    assert empty_method in pipeline.method_names()
+    res = bm.run_benchmark(
+        empty_method, objects=[TRAIN_OBJECT], rotations=1, metrics=("displacement",),
+        progress=False,
+    )  # fmt: skip
+    assert res.report.meta["method"] == "test-empty"
+    assert "no grasp from test-empty" in (res.rows[0].method_error or "")
     with pytest.raises(KeyError, match="palm-under"):
-        bm.get_method("no-such-method")
+        registry.benchmark_fn("no-such-method")
+
+
+def test_the_registration_is_gone_after_the_test():
+    assert "test-empty" not in registry.method_names()
 
 
 def _far_box(obj, n, seed):

@@ -15,6 +15,7 @@ from forcegrasp.model.force_aware import (
 )
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.methods import registry
 from forcegrasp.model.methods.force_aware import ForceAwareMethod
 from forcegrasp.model.objects import load_object
 from forcegrasp.model.objects.frame import rotation_to_down
@@ -50,6 +51,23 @@ def test_sample_maps_shapes_ranges_and_seed(box) -> None:
     assert not np.array_equal(a.contact, c.contact)  # another seed, other latents
 
 
+def test_sample_maps_turns_the_points_so_that_gravity_is_minus_z(box) -> None:
+    """The network was trained with gravity -z: the maps for gravity g are the network's maps of
+    the points turned by ``rotation_to_down(g)``, and another gravity gives other maps."""
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(SMALL).eval()
+    g = np.array([0.3, -0.5, 0.2])
+    got = sample_maps(model, ForceBins(), box, 2, 9.81 * g, seed=4)
+    rot = rotation_to_down(g / np.linalg.norm(g))
+    pts = torch.as_tensor(box.points @ rot.T, dtype=torch.float32)[None].repeat(2, 1, 1)
+    nrm = torch.as_tensor(box.normals @ rot.T, dtype=torch.float32)[None].repeat(2, 1, 1)
+    ref = model.sample(pts, nrm, generator=torch.Generator().manual_seed(4))
+    np.testing.assert_allclose(got.contact, ref.contact.numpy(), rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(got.part, ref.part.numpy())
+    down = sample_maps(model, ForceBins(), box, 2, np.array([0, 0, -9.81]), seed=4)
+    assert np.abs(down.contact - got.contact).max() > 1e-3
+
+
 def test_full_method_chains_maps_keypoints_and_optimiser(box) -> None:
     torch.manual_seed(0)
     model = ForceAwareGenerator(SMALL).eval()
@@ -75,9 +93,9 @@ def test_pipeline_serves_force_aware_from_a_checkpoint(tmp_path, monkeypatch, bo
     path = tmp_path / "gen.pt"
     save_checkpoint(path, ForceAwareGenerator(SMALL), ForceBins())
     monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(path))
-    monkeypatch.setattr(pipeline, "_FACTORIES", dict(pipeline._FACTORIES))
-    monkeypatch.setattr(pipeline, "_INSTANCES", dict(pipeline._INSTANCES))
-    pipeline._register_force_aware()
+    monkeypatch.setattr(registry, "_FACTORIES", dict(registry._FACTORIES))
+    monkeypatch.setattr(registry, "_INSTANCES", dict(registry._INSTANCES))
+    registry.register_force_aware()
     assert "force-aware" in pipeline.method_names()
     res = pipeline.generate(box, 2, seed=0, method="force-aware", return_maps=True)
     assert len(res.grasps) == 2

@@ -8,10 +8,10 @@ Each grasp is appended to ``DIR/grasps.jsonl`` as it finishes; run the same comm
 kill and it goes on from there (``DIR/run.json`` keeps the run's settings; another run's folder is
 refused). ``--workers N`` runs grasps in N processes.
 
-``--method`` is a benchmark method (``forcegrasp.model.evaluate.benchmark.register_method``: the
-reference methods ``palm-under`` and ``heuristic-wrap`` are built in), a generation method of the
-pipeline (``forcegrasp.model.pipeline``, e.g. ``physics``), or ``package.module:function`` with the
-benchmark signature ``fn(obj, n, seed)``.
+``--method`` is a method of the one registry the pipeline serves
+(``forcegrasp.model.methods.registry``: ``physics``, ``physics-checked``, the reference grasps
+``palm-under`` and ``heuristic-wrap``, ``force-aware`` with a checkpoint), or
+``package.module:function`` with the benchmark signature ``fn(obj, n, seed)``.
 """
 
 from __future__ import annotations
@@ -45,49 +45,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _pipeline_method(name: str) -> Any:
-    """A generation method of ``forcegrasp.model.pipeline`` adapted to ``fn(obj, n, seed)``."""
-    import numpy as np
-
-    from forcegrasp.model import pipeline
-
-    if name not in pipeline.method_names():
-        return None
-
-    def fn(obj: Any, n: int, seed: int) -> Any:
-        m = pipeline.get_method(name)
-        return m.synthesize(obj, n, np.array([0.0, 0.0, -1.0]), seed, None).hand
-
-    fn.__name__ = name
-    note = getattr(pipeline.get_method(name), "ranking_note", None)
-    if note:
-        fn.ranking_note = note  # type: ignore[attr-defined]
-    return fn
-
-
-def _pipeline_names() -> list[str]:
-    try:
-        from forcegrasp.model import pipeline
-
-        return list(pipeline.method_names())
-    except Exception:
-        return []
-
-
 def resolve_method(spec: str) -> Any:
     """The benchmark callable for ``spec`` (see the module docstring); ``KeyError`` if unknown."""
-    from forcegrasp.model.evaluate import benchmark
+    from forcegrasp.model.methods import registry
 
-    if spec in benchmark.method_names():
-        return benchmark.get_method(spec)
     if ":" in spec:
         module, _, attr = spec.partition(":")
         return getattr(importlib.import_module(module), attr)
-    fn = _pipeline_method(spec)
-    if fn is None:
-        known = sorted(set(benchmark.method_names()) | set(_pipeline_names()))
-        raise KeyError(f"unknown method {spec!r}; known: {', '.join(known)}")
-    return fn
+    return registry.benchmark_fn(spec)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,8 +60,9 @@ def run(args: argparse.Namespace) -> int:
 
     prog = "forcegrasp benchmark"
     if args.list_methods:
-        print("benchmark methods:", ", ".join(benchmark.method_names()))
-        print("pipeline methods:", ", ".join(_pipeline_names()) or "(none)")
+        from forcegrasp.model.methods.registry import method_names
+
+        print("methods:", ", ".join(method_names()))
         return 0
     if args.method is None or args.out is None:
         print(f"{prog}: --method and --out are required", file=sys.stderr)

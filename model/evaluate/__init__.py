@@ -7,7 +7,7 @@
 - ``diversity`` (entropy and cluster size of k-means over the 21 joints),
 - ``force_error`` (predicted force maps against a MuJoCo re-labelling),
 - ``score_grasps`` (all per-grasp metrics) and ``Report`` (mean, std, counts; JSON, Markdown),
-- ``benchmark``: the HO3D protocol and the registry of grasp methods (``register_method``).
+- ``benchmark``: the HO3D protocol (it runs methods of ``forcegrasp.model.methods.registry``).
 
 Simulators are imported lazily, on the first metric that needs one.
 """

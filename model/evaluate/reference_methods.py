@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from forcegrasp.model.evaluate.benchmark import register_method
 from forcegrasp.model.evaluate.penetration import signed_distance_m
 from forcegrasp.model.hand.batch import forward_stacked
 from forcegrasp.model.hand.constants import FINGER_JOINTS, FINGERS
@@ -202,5 +201,5 @@ def heuristic_wrap(obj: GraspObject, n: int, seed: int, layer: Any = None) -> Ha
     return forward_stacked(layer, [wrap_params(obj, y, layer) for y in _yaws(n, seed)])
 
 
-register_method("palm-under", palm_under)
-register_method("heuristic-wrap", heuristic_wrap)
+REFERENCE_GRASPS = {"palm-under": palm_under, "heuristic-wrap": heuristic_wrap}
+"""The reference methods by name (served through ``forcegrasp.model.methods.reference``)."""

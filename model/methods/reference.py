@@ -22,9 +22,9 @@ class ReferenceMethod:
         self.name = name
 
     def load(self) -> None:
-        from forcegrasp.model.evaluate.benchmark import get_method as bench_method
+        from forcegrasp.model.evaluate.reference_methods import REFERENCE_GRASPS
 
-        self._fn: Any = bench_method(self.name)
+        self._fn: Any = REFERENCE_GRASPS[self.name]
         hand_layer()
 
     def synthesize(
