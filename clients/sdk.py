@@ -13,6 +13,7 @@ import json
 import os
 import random
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -213,6 +214,7 @@ class Job:
 
     @property
     def status(self) -> api.JobStatus:
+        """The status of the last record fetched (fetched now if there is none yet)."""
         return (self.record or self.refresh()).status
 
     def cancel(self) -> api.Job:
@@ -222,12 +224,15 @@ class Job:
     def wait(
         self,
         progress: ProgressCallback | None = None,
-        timeout: float | None = None,
+        timeout_s: float | None = None,
         poll_s: float = 0.5,
+        *,
+        timeout: float | None = None,
     ) -> Any:
-        """Block until the job ends. Returns ``LabelResult`` or ``GenerateResponse``; raises
-        ``JobFailed`` (failed or cancelled) or ``JobTimeout``."""
-        waiting = _Waiting(self.id, progress, timeout)
+        """Block until the job ends (at most ``timeout_s``; ``timeout=`` is its deprecated old
+        name). Returns ``LabelResult`` or ``GenerateResponse``; raises ``JobFailed`` (failed or
+        cancelled) or ``JobTimeout``."""
+        waiting = _Waiting(self.id, progress, _timeout_s(timeout_s, timeout))
         while True:
             rec = self.refresh()
             if waiting.ended(rec):
@@ -251,6 +256,14 @@ def _job_repr(kind: str, job_id: str, record: api.Job | None, submitted: str | N
     if submitted:
         return f"{kind}({job_id!r}, {submitted} when submitted)"
     return f"{kind}({job_id!r}, status not fetched yet)"
+
+
+def _timeout_s(timeout_s: float | None, timeout: float | None) -> float | None:
+    """``timeout_s``, or the deprecated ``timeout=`` keyword (with a warning)."""
+    if timeout is None:
+        return timeout_s
+    warnings.warn("wait(timeout=) is deprecated: use timeout_s=", DeprecationWarning, stacklevel=3)
+    return timeout if timeout_s is None else timeout_s
 
 
 class _Waiting:
@@ -342,18 +355,16 @@ class Client:
 
     def wait_ready(self, timeout_s: float = 120.0) -> api.Readiness:
         """Poll ``/v1/ready`` until it answers 200 (or raise the last error after ``timeout_s``)."""
-        t0 = time.monotonic()
-        while True:
-            try:
-                resp = self._http.get("/v1/ready")
-                if resp.status_code == 200:
-                    return api.Readiness.model_validate(resp.json())
-                err: Exception = error_for(resp.status_code, _safe_json(resp))
-            except httpx.TransportError as e:
-                err = ConnectionFailed(str(e))
-            if time.monotonic() - t0 > timeout_s:
-                raise err
-            time.sleep(0.25)
+        poll = _ReadyPoll(timeout_s)
+        while (ready := poll.outcome(self._ready_answer())) is None:
+            time.sleep(_READY_POLL_S)
+        return ready
+
+    def _ready_answer(self) -> httpx.Response | Exception:
+        try:
+            return self._http.get("/v1/ready")
+        except httpx.TransportError as e:
+            return e
 
     # ---- grasps
     def generate(
@@ -437,6 +448,28 @@ class Client:
         ).jobs
 
 
+_READY_POLL_S = 0.25
+
+
+class _ReadyPoll:
+    """The bookkeeping ``Client.wait_ready`` and ``AsyncClient.wait_ready`` share."""
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s, self.t0 = timeout_s, time.monotonic()
+
+    def outcome(self, answer: httpx.Response | Exception) -> api.Readiness | None:
+        """``Readiness`` on a 200; None to poll again; past the timeout, raise the last error."""
+        if isinstance(answer, httpx.Response) and answer.status_code == 200:
+            return api.Readiness.model_validate(answer.json())
+        if isinstance(answer, httpx.Response):
+            err: Exception = error_for(answer.status_code, _safe_json(answer))
+        else:
+            err = ConnectionFailed(str(answer))
+        if time.monotonic() - self.t0 > self.timeout_s:
+            raise err
+        return None
+
+
 def _safe_json(resp: httpx.Response) -> Any:
     try:
         return resp.json()
@@ -467,17 +500,29 @@ class AsyncJob:
         self.record = await self.client.job(self.id)
         return self.record
 
+    @property
+    def status(self) -> api.JobStatus:
+        """The status of the last record fetched (``await refresh()`` for a fresh one); a job just
+        submitted, with no record fetched yet, is ``queued``."""
+        return self.record.status if self.record else api.JobStatus.queued
+
     async def cancel(self) -> api.Job:
         self.record = await self.client.cancel_job(self.id)
         return self.record
 
+    def __repr__(self) -> str:
+        return f"AsyncJob({self.id!r}, {self.status.value})"
+
     async def wait(
         self,
         progress: ProgressCallback | None = None,
-        timeout: float | None = None,
+        timeout_s: float | None = None,
         poll_s: float = 0.5,
+        *,
+        timeout: float | None = None,
     ) -> Any:
-        waiting = _Waiting(self.id, progress, timeout)
+        """``Job.wait``, awaited."""
+        waiting = _Waiting(self.id, progress, _timeout_s(timeout_s, timeout))
         while True:
             rec = await self.refresh()
             if waiting.ended(rec):
@@ -537,7 +582,21 @@ class AsyncClient:
         return api.Health.model_validate(await self._json("GET", "/v1/health"))
 
     async def ready(self) -> api.Readiness:
+        """Raises ``ServiceUnavailable`` (after the retries) when the service is not ready."""
         return api.Readiness.model_validate(await self._json("GET", "/v1/ready"))
+
+    async def wait_ready(self, timeout_s: float = 120.0) -> api.Readiness:
+        """Poll ``/v1/ready`` until it answers 200 (or raise the last error after ``timeout_s``)."""
+        poll = _ReadyPoll(timeout_s)
+        while (ready := poll.outcome(await self._ready_answer())) is None:
+            await asyncio.sleep(_READY_POLL_S)
+        return ready
+
+    async def _ready_answer(self) -> httpx.Response | Exception:
+        try:
+            return await self._http.get("/v1/ready")
+        except httpx.TransportError as e:
+            return e
 
     async def generate(
         self,
@@ -600,6 +659,9 @@ class AsyncClient:
 
     async def job(self, job_id: str) -> api.Job:
         return api.Job.model_validate(await self._json("GET", f"/v1/jobs/{job_id}"))
+
+    async def get_job(self, job_id: str) -> AsyncJob:
+        return AsyncJob(self, job_id, await self.job(job_id))
 
     async def cancel_job(self, job_id: str) -> api.Job:
         return api.Job.model_validate(await self._json("DELETE", f"/v1/jobs/{job_id}"))
