@@ -47,6 +47,6 @@ def test_errors_exit_1_with_the_code(tmp_path, capsys) -> None:
     # 84 bytes whose header claims 1e9 triangles: not an STL (not a large one)
     assert json.loads(captured.out)["error"]["code"] == "corrupt_mesh"
     assert "corrupt_mesh" in captured.err
-    assert main(["object", str(tmp_path / "missing.obj")]) == 1
+    assert main(["object", str(tmp_path / "missing.obj")]) == 2  # a missing input: 2, as everywhere
     with pytest.raises(SystemExit):
         main(["object", str(bad), "--gravity", "1,2"])

@@ -122,14 +122,18 @@ class Server:
     def wait_ready(
         self, timeout: float = 120.0, headers: dict[str, str] | None = None
     ) -> dict[str, Any]:
+        """The 200 body of ``/v1/ready`` once the server is ready. Raises as soon as the models
+        are loaded and it still answers 503 (a method or the queue is unavailable), and after
+        ``timeout`` s: a server that never becomes ready fails the test that started it."""
         t0, last = time.time(), None
         while time.time() - t0 < timeout:
             r = httpx.get(self.url + "/v1/ready", timeout=5, headers=headers)
             last = r.json()
             if r.status_code == 200:
+                assert last["ready"] is True, last
                 return last  # type: ignore[no-any-return]
-            if not last.get("message", "").count("models_loaded"):
-                return last  # type: ignore[no-any-return]  # loaded, but something unavailable
+            if "models_loaded" not in last.get("message", ""):
+                raise RuntimeError(f"loaded but not ready: {last}\n{self.proc.tail()}")
             time.sleep(0.3)
         raise RuntimeError(f"not ready after {timeout} s: {last}\n{self.proc.tail()}")
 
@@ -141,7 +145,7 @@ class Worker:
     """``forcegrasp worker`` (one process) with the same settings as a server."""
 
     def __init__(self, env: dict[str, str], log: Path) -> None:
-        cmd = [sys.executable, "-m", "forcegrasp.cli", "worker", "--processes", "1"]
+        cmd = [sys.executable, "-m", "forcegrasp.cli", "worker", "--workers", "1"]
         self.proc = Proc(cmd, env, log)
 
     def stop(self) -> None:

@@ -12,6 +12,8 @@ import json
 import sys
 from pathlib import Path
 
+from forcegrasp.commands.arguments import add_gravity_argument
+
 GRASPS_FORMAT = (
     'The grasps file is JSON: {"grasps": [{"hand": {"model": "anny-open-right" (the hand the '
     'grasps were made on), "global_orient": [3 floats, axis-angle radians], "hand_pose": [45 '
@@ -34,13 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--units", choices=("auto", "m", "mm"), default="auto", help="mesh units (default auto)"
     )
-    parser.add_argument(
-        "--gravity",
-        type=float,
-        nargs=3,
+    add_gravity_argument(
+        parser,
         default=None,
-        metavar=("GX", "GY", "GZ"),
-        help="gravity direction in the mesh frame (default: the file's, else 0 0 -1)",
+        help="gravity direction in the mesh frame (default: the file's, else 0,0,-1)",
     )
     parser.add_argument(
         "--metrics",

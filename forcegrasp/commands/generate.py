@@ -1,4 +1,4 @@
-"""``forcegrasp generate MESH --n 8 --gravity 0,0,-1 --seed 0 --out DIR``: stable grasps for a mesh.
+"""``forcegrasp generate MESH --n 8 --gravity 0,0,-1 --seed 0 --out DIR``: grasps for a mesh.
 
 ``--mano MANO_RIGHT.pkl`` (default ``$FORCEGRASP_MANO_PATH``) makes the grasps on a user's MANO hand
 instead of the embedded open hand; ``grasps.json`` names the hand model.
@@ -17,16 +17,7 @@ import os
 import sys
 from pathlib import Path
 
-
-def _vector(text: str) -> tuple[float, float, float]:
-    try:
-        parts = [float(x) for x in text.replace(" ", "").split(",")]
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected three numbers like 0,0,-1, got {text!r}") from e
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected three numbers like 0,0,-1, got {text!r}")
-    return parts[0], parts[1], parts[2]
-
+from forcegrasp.commands.arguments import add_gravity_argument, deprecated_alias
 
 UNITS_RULE = (
     "Units: grasps.json and the PLY files give every length in metres, in the mesh file's frame "
@@ -40,17 +31,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = UNITS_RULE
     parser.add_argument("mesh", type=Path, help="OBJ, STL, PLY, OFF, GLB or glTF file")
     parser.add_argument("--n", type=int, default=8, help="number of grasps (1..64, default 8)")
-    parser.add_argument(
-        "--gravity",
-        type=_vector,
-        default=(0.0, 0.0, -1.0),
-        help="gravity direction (default 0,0,-1)",
-    )
+    add_gravity_argument(parser)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--method", default="physics", help="generation method (default physics)")
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto")
     parser.add_argument("--score", action="store_true", help="run the stability scores")
-    parser.add_argument("--maps", action="store_true", help="include the per-point maps")
+    parser.add_argument(
+        "--return-maps", action="store_true", help="include the per-point maps (REST return_maps)"
+    )
+    deprecated_alias(parser, "--maps", "--return-maps", nargs=0)
     parser.add_argument(
         "--mano",
         type=Path,
@@ -100,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             method=args.method,
             units=args.units,
-            return_maps=args.maps,
+            return_maps=args.return_maps,
             score=args.score,
         )
     except ValidationError as e:

@@ -15,26 +15,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-
-def _vector(text: str) -> tuple[float, float, float]:
-    try:
-        parts = [float(x) for x in text.replace(" ", "").split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected x,y,z numbers, got {text!r}") from None
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected three numbers x,y,z, got {text!r}")
-    return parts[0], parts[1], parts[2]
+from forcegrasp.commands.arguments import add_gravity_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("mesh", type=Path, help="mesh file: OBJ, STL, PLY, OFF, GLB or glTF")
-    parser.add_argument(
-        "--gravity",
-        type=_vector,
-        default=(0.0, 0.0, -1.0),
-        metavar="X,Y,Z",
-        help="gravity direction in the mesh's frame (default 0,0,-1)",
-    )
+    add_gravity_argument(parser)
     parser.add_argument(
         "--units",
         choices=("auto", "m", "mm"),
@@ -111,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
         print(f"forcegrasp object: {e}", file=sys.stderr)
-        return 1
+        return 2
     if args.json:
         print(json.dumps(r))
     else:

@@ -8,14 +8,17 @@ import argparse
 import signal
 import sys
 
+from forcegrasp.commands.arguments import deprecated_alias
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--processes",
+        "--workers",
         type=int,
         default=1,
         help="worker processes, one job at a time each (default 1)",
     )
+    deprecated_alias(parser, "--processes", "--workers", type=int)
     parser.add_argument("--data-dir", default=None, help="overrides FORCEGRASP_DATA_DIR")
     parser.add_argument("--redis-url", default=None, help="overrides FORCEGRASP_REDIS_URL")
 
@@ -46,17 +49,17 @@ def _run(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
-    if args.processes < 1:
-        print("forcegrasp worker: --processes must be >= 1", file=sys.stderr)
+    if args.workers < 1:
+        print("forcegrasp worker: --workers must be >= 1", file=sys.stderr)
         return 2
-    if args.processes == 1:
+    if args.workers == 1:
         from forcegrasp.service.worker import run_worker
 
         return run_worker(settings)
 
     from forcegrasp.service.supervisor import WorkerPool
 
-    pool = WorkerPool(settings, args.processes)
+    pool = WorkerPool(settings, args.workers)
     pool.start()
     done = {"stop": False}
 
