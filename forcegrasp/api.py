@@ -85,7 +85,7 @@ class HandParams(_Strict):
 class ErrorResponse(BaseModel):
     """The body of every error response."""
 
-    code: str = Field(..., description="stable machine-readable error code, e.g. 'mesh_corrupt'")
+    code: str = Field(..., description="stable machine-readable error code, e.g. 'corrupt_mesh'")
     message: str = Field(..., description="what went wrong, for a person")
     details: list[dict[str, Any]] | None = Field(
         None, description="per-field problems for parameter errors"

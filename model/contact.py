@@ -394,16 +394,6 @@ class ContactMaps:
     part: np.ndarray
     force: np.ndarray | None = None
 
-    @property
-    def likelihood(self) -> np.ndarray:
-        """Alias of ``contact``."""
-        return self.contact
-
-    @property
-    def parts(self) -> np.ndarray:
-        """Alias of ``part``."""
-        return self.part
-
 
 def _hand_arrays(hand: Any, b: int) -> tuple[np.ndarray, np.ndarray]:
     if hasattr(hand, "vertices") and hasattr(hand, "parts"):

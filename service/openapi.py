@@ -52,6 +52,15 @@ def mesh_body_schema(
     }
 
 
+def mesh_route(
+    request_model: type[BaseModel], params_model: type[BaseModel], tag: str, **extra: Any
+) -> dict[str, Any]:
+    """The route options of a mesh route: its errors, its two body shapes and its tag."""
+    responses = {**extra.pop("responses", {}), **MESH_ERRORS}
+    body = mesh_body_schema(request_model, params_model)
+    return {"responses": responses, "openapi_extra": body, "tags": [tag], **extra}
+
+
 def install_openapi(app: FastAPI, with_keys: bool) -> None:
     """Replace ``app.openapi`` by one that adds the JSON request models the mesh routes read
     themselves, and (``with_keys``) the bearer / X-API-Key schemes on every route but health."""

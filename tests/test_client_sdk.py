@@ -92,21 +92,28 @@ def test_generate_typed_and_in_the_callers_frame(fg: Client, tmp_path: Path) -> 
     t[:3, 3] = shift
     g = t[:3, :3] @ np.array([0.0, 0.0, -1.0])
     layer = HandLayer.default()
+    # pushed 6 mm up into the cylinder (the palm is under it), the hands penetrate it: the depths
+    # compared below are not zero, so a hand left in the wrong frame shows
+    pushed = [
+        gr.hand.model_copy(update={"transl": (np.asarray(gr.hand.transl) + [0, 0, 0.006]).tolist()})
+        for gr in base.grasps
+    ]
     turned = []
-    for gr in base.grasps:
+    for h in pushed:
         go, tr = layer.transform_params(
-            torch.tensor([gr.hand.global_orient]),
-            torch.tensor([gr.hand.transl]),
-            torch.tensor([gr.hand.betas]),
+            torch.tensor([h.global_orient]),
+            torch.tensor([h.transl]),
+            torch.tensor([h.betas]),
             torch.tensor(t, dtype=torch.float32),
         )
         turned.append(
-            gr.hand.model_copy(update={"global_orient": go[0].tolist(), "transl": tr[0].tolist()})
+            h.model_copy(update={"global_orient": go[0].tolist(), "transl": tr[0].tolist()})
         )
-    s0 = fg.stability(cylinder(), [gr.hand for gr in base.grasps])
+    s0 = fg.stability(cylinder(), pushed)
     s1 = fg.stability(cylinder().apply_transform(t), turned, gravity=tuple(g))
     for r0, r1 in zip(s0.results, s1.results, strict=True):
-        assert r0.in_contact == r1.in_contact
+        assert r0.in_contact and r1.in_contact
+        assert r0.penetration_depth_mm is not None and r0.penetration_depth_mm > 0.3
         assert r1.penetration_depth_mm == pytest.approx(r0.penetration_depth_mm, abs=0.2)
     # a millimetre file: detected, reported, and the hands come back in metres on the same axes
     mm = cylinder().apply_scale(1000.0)
@@ -133,7 +140,7 @@ def test_queued_generation_labels_and_stability(fg: Client) -> None:
     assert all(s.in_contact for s in scores.results)
     job = fg.submit_labels(cylinder(), hands)
     progress: list[float] = []
-    labels = job.wait(progress=progress.append, timeout=120)
+    labels = job.wait(progress=progress.append, timeout_s=120)
     assert isinstance(labels, api.LabelResult) and len(labels.labels) == 2
     assert progress[-1] == 1.0 and job.status == api.JobStatus.succeeded
     assert any(j.id == job.id for j in fg.jobs(status="succeeded"))
@@ -154,7 +161,7 @@ def test_errors_are_exceptions_with_codes(fg: Client) -> None:
     job = fg.submit_labels(
         cylinder(), [{"global_orient": [0, 0, 0], "hand_pose": [0] * 45, "transl": [0, 0, 1.0]}]
     )
-    lab = job.wait(timeout=120)  # a hand 1 m away: labelled, not in contact, unstable
+    lab = job.wait(timeout_s=120)  # a hand 1 m away: labelled, not in contact, unstable
     assert lab.labels[0].contacts == [] and lab.labels[0].stable is False
 
 
@@ -179,9 +186,13 @@ def test_async_client(server: Server) -> None:
     async def main() -> tuple[api.GenerateResponse, api.Job]:
         async with AsyncClient(server.url, timeout_s=120) as ac:
             assert (await ac.health()).status == "ok"
+            assert (await ac.wait_ready(60)).ready is True
             res = await ac.generate(cylinder(), n=1, method="palm-under")
             job = await ac.submit_labels(cylinder(), [res.grasps[0].hand])
-            await job.wait(timeout=120)
+            assert job.status == api.JobStatus.queued  # just submitted, nothing fetched yet
+            await job.wait(timeout_s=120)
+            again = await ac.get_job(job.id)
+            assert again.id == job.id and again.status == api.JobStatus.succeeded
             return res, job.record  # type: ignore[return-value]
 
     res, rec = asyncio.run(main())
@@ -216,7 +227,7 @@ def test_keys_retries_and_cancel(tmp_path: Path) -> None:
         assert time.monotonic() - t0 >= 0.9
         timer.join()
         with pytest.raises(JobFailed) as jf:
-            first.wait(timeout=10)
+            first.wait(timeout_s=10)
         assert jf.value.code == "cancelled"
         assert second.refresh().status == api.JobStatus.queued
         second.cancel()

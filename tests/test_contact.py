@@ -251,8 +251,8 @@ def test_contact_maps_on_a_crafted_hand() -> None:
     # Forces sit only where the right part touches the right face.
     assert (maps.force[(maps.part == 3) & (nrm[:, 2] < 0)] == 0).all()
     assert (maps.force[(maps.part == 15) & (nrm[:, 2] > 0)] == 0).all()
-    # Aliases used by the labelling code, and a (vertices, parts) pair as the hand.
-    np.testing.assert_array_equal(maps.likelihood, maps.contact)
+    # A (vertices, parts) pair as the hand gives the same maps; one name per map (no aliases).
+    assert not hasattr(maps, "likelihood") and not hasattr(maps, "parts")
     again = contact_maps((hand.vertices, hand.parts), pts, nrm)
     np.testing.assert_allclose(again.contact, maps.contact)
     assert again.force is None

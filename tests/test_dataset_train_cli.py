@@ -4,10 +4,26 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from forcegrasp.cli import main
 from forcegrasp.model.data.reader import load_training_samples
-from forcegrasp.model.generator.train import load_checkpoint
+from forcegrasp.model.generator import ForceAwareGenerator
+from forcegrasp.model.generator.losses import generator_loss
+from forcegrasp.model.generator.train import _stack, load_checkpoint
+
+
+def _reconstruction_loss(model: ForceAwareGenerator, bins, samples) -> float:
+    """The loss without the KL term on a fixed batch, with fixed latents (seeded draws)."""
+    b = _stack(samples, bins)
+    torch.manual_seed(123)
+    with torch.no_grad():
+        out = model(b["points"], b["normals"], b["contact"], b["part"], b["force_onehot"])
+        loss, _ = generator_loss(
+            out, bins, b["points"], b["normals"], b["contact"], b["part"], b["force"],
+            b["weight"], 0.0,
+        )  # fmt: skip
+    return float(loss)
 
 
 @pytest.mark.slow
@@ -27,9 +43,18 @@ def test_dataset_then_train(tmp_path, capsys) -> None:
     assert '"units_already_there": 1' in capsys.readouterr().out
 
     ckpt = tmp_path / "gen.pt"
-    assert main(["train", str(data), "--out", str(ckpt), "--epochs", "1", "--batch-size", "1"]) == 0
+    train = ["train", str(data), "--out", str(ckpt), "--epochs", "5", "--batch-size", "1"]
+    assert main([*train, "--seed", "0"]) == 0
     model, bins = load_checkpoint(ckpt)
-    assert bins.n_bins == 16 and sum(p.numel() for p in model.parameters()) > 0
+    assert bins.n_bins == 16
+    # five steps on the one sample lower its loss (by 4.6 % when measured) below that of the same
+    # network untrained (train_generator seeds torch, then builds the network: the same initial
+    # weights here)
+    torch.manual_seed(0)
+    untrained = ForceAwareGenerator(model.config)
+    before = _reconstruction_loss(untrained, bins, [sample])
+    after = _reconstruction_loss(model, bins, [sample])
+    assert after < 0.98 * before, (before, after)
 
     # the cpu recipe, stopped after one epoch and resumed to two: one CSV row per epoch
     cpu = ["train", str(data), "--out", str(tmp_path / "cpu.pt"), "--config", "cpu"]

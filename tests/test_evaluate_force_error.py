@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-labelling = pytest.importorskip("forcegrasp.model.labelling")
-crafted = pytest.importorskip("forcegrasp.model.labelling.crafted")
-
-from forcegrasp.model.evaluate import force_error  # noqa: E402
+from forcegrasp.model import labelling
+from forcegrasp.model.evaluate import force_error
+from forcegrasp.model.labelling import crafted
 
 
 @pytest.fixture(scope="module")

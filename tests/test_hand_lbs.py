@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -80,8 +81,12 @@ def test_component_bounds_contain_every_rotation_of_the_box() -> None:
     samples = lo_l[None] + (hi_l - lo_l)[None] * rng.random((2000, 16, 3))
     comps = np.einsum("jik,njk->nji", frames, samples)[:, 1:].reshape(2000, -1)
     assert (comps >= lo - 1e-12).all() and (comps <= hi + 1e-12).all()
-    # and they are tight: the corners reach them
-    assert np.allclose(comps.min(0), lo, atol=0.5) and np.allclose(comps.max(0), hi, atol=0.5)
+    # and they are tight: every bound is reached exactly by one of the box's 8 corners
+    corners = np.array(list(itertools.product((0.0, 1.0), repeat=3)))  # (8, 3)
+    at_corners = lo_l[None] + (hi_l - lo_l)[None] * corners[:, None, :]  # (8, 16, 3)
+    cc = np.einsum("jik,njk->nji", frames, at_corners)[:, 1:].reshape(8, -1)
+    np.testing.assert_allclose(cc.min(0), lo, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cc.max(0), hi, rtol=0, atol=1e-12)
 
 
 def test_estimated_frames_agree_with_the_exported_anny_frames() -> None:

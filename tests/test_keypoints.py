@@ -168,8 +168,9 @@ def test_forces_change_the_choice() -> None:
             m = (p == h) & (c > 0)
             fc[m] = 11.374 / m.sum()
         sc.append(select_keypoints(pts, nrm, c, p, fc).parts.tolist())
+    # Blind to the forces, it picks neither force-aware answer (it picks {palm, 3, 6}).
     assert sc[0] == sc[1]
-    assert sc[0] != s1.parts.tolist() or sc[0] != s2.parts.tolist()
+    assert sc[0] != s1.parts.tolist() and sc[0] != s2.parts.tolist()
 
 
 def test_fewer_contact_parts_than_keypoints_and_none() -> None:

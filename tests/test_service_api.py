@@ -54,14 +54,15 @@ def labels_params(**kw: object) -> str:
 def test_health_and_ready(http: httpx.Client) -> None:
     r = http.get("/v1/health")
     assert r.status_code == 200 and r.json()["status"] == "ok"
+    # This server runs the default methods (FORCEGRASP_METHODS=all): the physics synthesizer and
+    # the reference grasps all load, so it is ready.
     r = http.get("/v1/ready")
-    if r.status_code == 200:
-        body = r.json()
-        assert body["ready"] is True and body["checks"]["queue"] is True
-        assert all(v == "loaded" for v in body["methods"].values())
-    else:  # a method is missing on this checkout: still a 503 in the error shape, with why
-        body = assert_error_shape(r, 503, "not_ready")
-        assert body["details"][0]["checks"]["queue"] is True
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["ready"] is True and body["checks"]["queue"] is True
+    assert {"physics", "palm-under", "heuristic-wrap"} <= set(body["methods"])
+    assert all(v == "loaded" for v in body["methods"].values()), body["methods"]
+    assert body["checks"]["scores"] is True and body["checks"]["labels"] is True
 
 
 def test_openapi_describes_both_body_kinds(http: httpx.Client) -> None:

@@ -10,19 +10,20 @@ from fastapi import APIRouter, Request
 from forcegrasp import api
 from forcegrasp.service import operations
 from forcegrasp.service.dispatch import queue_mesh_job, run_on_mesh
-from forcegrasp.service.openapi import MESH_ERRORS, mesh_body_schema
+from forcegrasp.service.openapi import mesh_route
 from forcegrasp.service.parsing import parse_mesh_request
 from forcegrasp.service.state import service_state
 
 router = APIRouter()
 
 
+_ACCEPTED = {202: {"model": api.JobAccepted}}
+
+
 @router.post(
     "/v1/grasps",
     response_model=api.GenerateResponse,
-    responses={202: {"model": api.JobAccepted}, **MESH_ERRORS},
-    openapi_extra=mesh_body_schema(api.GenerateRequest, api.GenerateParams),
-    tags=["grasps"],
+    **mesh_route(api.GenerateRequest, api.GenerateParams, "grasps", responses=_ACCEPTED),
 )
 async def grasps(request: Request) -> Any:
     state = service_state(request)
@@ -38,9 +39,7 @@ async def grasps(request: Request) -> Any:
 @router.post(
     "/v1/stability",
     response_model=api.StabilityResponse,
-    responses=MESH_ERRORS,
-    openapi_extra=mesh_body_schema(api.StabilityRequest, api.StabilityParams),
-    tags=["grasps"],
+    **mesh_route(api.StabilityRequest, api.StabilityParams, "grasps"),
 )
 async def stability(request: Request) -> Any:
     state = service_state(request)
@@ -55,9 +54,7 @@ async def stability(request: Request) -> Any:
     "/v1/labels",
     status_code=202,
     response_model=api.JobAccepted,
-    responses=MESH_ERRORS,
-    openapi_extra=mesh_body_schema(api.LabelRequest, api.LabelParams),
-    tags=["jobs"],
+    **mesh_route(api.LabelRequest, api.LabelParams, "jobs"),
 )
 async def labels(request: Request) -> Any:
     state = service_state(request)
