@@ -177,11 +177,7 @@ def _pipeline_call(fn: Callable[[], Any]) -> Any:
     try:
         return fn()
     except pipeline.UnknownMethod as e:
-        raise ApiError(
-            422,
-            "unknown_method",
-            f"no method {e.args[0]!r}; registered: {', '.join(pipeline.method_names())}",
-        ) from e
+        raise ApiError(422, "unknown_method", str(e)) from e
     except pipeline.MethodUnavailable as e:
         raise ApiError(503, "method_unavailable", str(e)) from e
 

@@ -1,4 +1,4 @@
-"""Local worker processes for ``forcegrasp serve`` (and ``forcegrasp worker --processes N``):
+"""Local worker processes for ``forcegrasp serve`` (and ``forcegrasp worker --workers N``):
 started as ``python -m forcegrasp.cli worker`` children and restarted when one dies."""
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class WorkerPool:
         self._thread = threading.Thread(target=self._watch, name="worker-pool", daemon=True)
 
     def _spawn(self, i: int) -> None:
-        cmd = [sys.executable, "-m", "forcegrasp.cli", "worker", "--processes", "1"]
+        cmd = [sys.executable, "-m", "forcegrasp.cli", "worker", "--workers", "1"]
         self.procs[i] = subprocess.Popen(
             cmd, env=settings_env(self.settings), preexec_fn=_die_with_parent
         )

@@ -3,7 +3,7 @@
 GRASPS is the ``grasps.json`` of ``forcegrasp generate`` (the ``POST /v1/grasps`` answer). One grasp
 (``--grasp I``) is drawn from two or three views; ``--sheet`` draws every grasp, one panel each. The
 hand and object are flat-shaded; contact points are coloured by their normal force (the file's force
-map, from ``generate --maps``; without one, the hand-object contacts in grey), keypoints carry
+map, from ``generate --return-maps``; without one, the hand-object contacts in grey), keypoints carry
 arrows for their forces, and a green arrow shows gravity.
 """
 

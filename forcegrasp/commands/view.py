@@ -3,7 +3,7 @@
 GRASPS is the ``grasps.json`` of ``forcegrasp generate`` (the ``POST /v1/grasps`` answer). The page
 holds everything (three.js, the hand, the object, the grasps), works offline in any browser with
 WebGL, and is the same viewer the service serves at ``/viewer``: turn the view, switch grasps, see
-the force map (``generate --maps``), keypoints with their forces, and the scores (``--score``).
+the force map (``generate --return-maps``), keypoints with their forces, and the scores (``--score``).
 """
 
 from __future__ import annotations
