@@ -21,6 +21,9 @@ QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED = (
 )
 FINISHED = (SUCCEEDED, FAILED, CANCELLED)
 
+Doc = dict[str, Any] | None
+"""A job's ``result`` or ``error`` (JSON object), or none."""
+
 
 def new_job_id() -> str:
     return uuid.uuid4().hex
@@ -58,12 +61,7 @@ class JobStore(Protocol):
         self, job_id: str, worker_id: str, lease_s: float, progress: float | None = None
     ) -> bool: ...
     def finish(
-        self,
-        job_id: str,
-        worker_id: str,
-        status: str,
-        result: dict[str, Any] | None = None,
-        error: dict[str, Any] | None = None,
+        self, job_id: str, worker_id: str, status: str, result: Doc = None, error: Doc = None
     ) -> bool: ...
     def cancel(self, job_id: str) -> JobRecord | None: ...
     def expired(self, now: float) -> list[JobRecord]: ...

@@ -11,6 +11,7 @@ from forcegrasp.service.jobs.base import (
     FINISHED,
     QUEUED,
     RUNNING,
+    Doc,
     JobRecord,
 )
 from forcegrasp.service.jobs.base import RECORD_FIELDS as _COLS
@@ -177,12 +178,7 @@ class RedisJobStore:
         return bool(self._heartbeat(keys=self._keys(job_id)[:2], args=args))
 
     def finish(
-        self,
-        job_id: str,
-        worker_id: str,
-        status: str,
-        result: dict[str, Any] | None = None,
-        error: dict[str, Any] | None = None,
+        self, job_id: str, worker_id: str, status: str, result: Doc = None, error: Doc = None
     ) -> bool:
         args: list[Any] = [
             worker_id,

@@ -19,6 +19,7 @@ from forcegrasp.service.jobs.base import (
     QUEUED,
     RUNNING,
     SUCCEEDED,
+    Doc,
     JobRecord,
 )
 from forcegrasp.service.jobs.base import RECORD_FIELDS as _COLS
@@ -157,12 +158,7 @@ class SQLiteJobStore:
         )
 
     def finish(
-        self,
-        job_id: str,
-        worker_id: str,
-        status: str,
-        result: dict[str, Any] | None = None,
-        error: dict[str, Any] | None = None,
+        self, job_id: str, worker_id: str, status: str, result: Doc = None, error: Doc = None
     ) -> bool:
         progress = 1.0 if status == SUCCEEDED else None
         with self._tx() as c:
