@@ -502,16 +502,15 @@ class AsyncJob:
 
     @property
     def status(self) -> api.JobStatus:
-        """The status of the last record fetched (``await refresh()`` for a fresh one); a job just
-        submitted, with no record fetched yet, is ``queued``."""
-        return self.record.status if self.record else api.JobStatus.queued
+        """The status of the last record fetched (``await refresh()`` for a fresh one); before any,
+        the one the server answered when it accepted the job (``queued``)."""
+        if self.record is not None:
+            return self.record.status
+        return api.JobStatus(self.submitted or api.JobStatus.queued.value)
 
     async def cancel(self) -> api.Job:
         self.record = await self.client.cancel_job(self.id)
         return self.record
-
-    def __repr__(self) -> str:
-        return f"AsyncJob({self.id!r}, {self.status.value})"
 
     async def wait(
         self,
