@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import httpx
 import pytest
@@ -124,7 +124,8 @@ class Server:
     ) -> dict[str, Any]:
         """The 200 body of ``/v1/ready`` once the server is ready. Raises as soon as the models
         are loaded and it still answers 503 (a method or the queue is unavailable), and after
-        ``timeout`` s: a server that never becomes ready fails the test that started it."""
+        ``timeout`` s: a server that never becomes ready is stopped and fails the test that started
+        it."""
         t0, last = time.time(), None
         while time.time() - t0 < timeout:
             r = httpx.get(self.url + "/v1/ready", timeout=5, headers=headers)
@@ -133,9 +134,15 @@ class Server:
                 assert last["ready"] is True, last
                 return last  # type: ignore[no-any-return]
             if "models_loaded" not in last.get("message", ""):
-                raise RuntimeError(f"loaded but not ready: {last}\n{self.proc.tail()}")
+                self._fail(f"loaded but not ready: {last}")
             time.sleep(0.3)
-        raise RuntimeError(f"not ready after {timeout} s: {last}\n{self.proc.tail()}")
+        self._fail(f"not ready after {timeout} s: {last}")
+
+    def _fail(self, why: str) -> NoReturn:
+        """Stop the server (a fixture that raises never reaches its own stop) and raise."""
+        tail = self.proc.tail()
+        self.stop()
+        raise RuntimeError(f"{why}\n{tail}")
 
     def stop(self) -> None:
         self.proc.stop()
