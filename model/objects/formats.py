@@ -10,6 +10,10 @@ cheaply in the bytes (ASCII STL, OBJ), and checked against ``max_faces`` and aga
 So a 100-byte file that declares 10^9 faces, or a GLB whose accessors declare gigabytes, fails in
 microseconds without allocating them. A path whose file is larger than any mesh within the limit
 could be is refused before it is read.
+
+Length: past the project's ~600 lines on purpose. The six readers share the claimed-count checks
+and the error codes of untrusted input; one file keeps that boundary in one place (a split per
+format is possible if a reader grows).
 """
 
 from __future__ import annotations
