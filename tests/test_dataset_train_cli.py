@@ -47,9 +47,9 @@ def test_dataset_then_train(tmp_path, capsys) -> None:
     assert main([*train, "--seed", "0"]) == 0
     model, bins = load_checkpoint(ckpt)
     assert bins.n_bins == 16
-    # five steps on the one sample lower its loss (by 4.6 % when measured) below that of the same
-    # network untrained (train_generator seeds torch, then builds the network: the same initial
-    # weights here)
+    # five steps on the one sample lower its loss below that of the same network untrained
+    # (6.71 -> 6.48, 3.3 %, when measured; train_generator seeds torch, then builds the network:
+    # the same initial weights here)
     torch.manual_seed(0)
     untrained = ForceAwareGenerator(model.config)
     before = _reconstruction_loss(untrained, bins, [sample])
