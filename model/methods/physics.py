@@ -67,19 +67,6 @@ class PhysicsCheckedMethod(PhysicsMethod):
         return checked_config()
 
 
-class PhysicsSupportMethod(PhysicsMethod):
-    """The first synthesizer's choices (``optimize.config.v1_config``): the palm supports the object
-    from below or the side-below, no squeeze, no opposition term. Its grasps are mostly tray poses;
-    it is kept as its own method because it held more often than ``physics`` on the benchmark."""
-
-    name = "physics-support"
-
-    def config(self) -> Any:
-        from forcegrasp.model.optimize.config import v1_config
-
-        return v1_config()
-
-
 def canonical_from_synthesis(out: Any) -> CanonicalGrasps:
     """Adapt what ``optimize.synthesize`` returns to ``CanonicalGrasps``."""
     hand = getattr(out, "hand", None)

@@ -2,7 +2,7 @@
 the CLI) and by the HO3D benchmark (``evaluate.benchmark.run_benchmark``, ``forcegrasp benchmark``).
 
 ``register_method(name, factory)`` with ``factory() -> GraspMethod`` (``.base``); ``get_method``
-builds and loads it once per process. Built in: ``physics``, ``physics-checked``, ``physics-support``, ``palm-under``,
+builds and loads it once per process. Built in: ``physics``, ``physics-checked``, ``palm-under``,
 ``heuristic-wrap``, and ``force-aware`` when a generator checkpoint exists
 (``register_force_aware``).
 """
@@ -20,7 +20,6 @@ from forcegrasp.model.methods.force_aware import ForceAwareMethod, checkpoint_ex
 from forcegrasp.model.methods.physics import (
     PhysicsCheckedMethod,
     PhysicsMethod,
-    PhysicsSupportMethod,
 )
 from forcegrasp.model.methods.reference import REFERENCE_METHODS, ReferenceMethod
 
@@ -122,7 +121,6 @@ def register_force_aware() -> None:
 def _register_builtins() -> None:
     register_method("physics", PhysicsMethod)
     register_method("physics-checked", PhysicsCheckedMethod)
-    register_method("physics-support", PhysicsSupportMethod)
     for name in REFERENCE_METHODS:
         register_method(name, _reference(name))
     register_force_aware()
