@@ -35,7 +35,7 @@ services:
 
   worker:
     image: forcegrasp:cpu
-    command: ["worker", "--processes", "1"]
+    command: ["worker", "--workers", "1"]
     environment:
       <<: *fg-env
     volumes:
