@@ -54,18 +54,7 @@ def _labelling_scene() -> Any:
 
 def eval_physics() -> Any:
     """The ``PhysicsParams`` used for evaluation (see the module docstring)."""
-    scene = _labelling_scene()
-    return scene.PhysicsParams(
-        friction=(1.0, 0.5, 0.01),
-        timeconst_s=0.02,
-        dampratio=1.0,
-        solimp=(0.7, 0.95, 0.006, 0.5, 2.0),
-        margin_m=0.0,
-        timestep_s=0.001,
-        joint_damping=0.0,
-        mass_kg=1.0,
-        multiccd=True,
-    )
+    return _labelling_scene().hold_test_params()
 
 
 @dataclass(frozen=True)

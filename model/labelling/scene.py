@@ -71,6 +71,14 @@ class PhysicsParams:
     multiccd: bool = True
 
 
+def hold_test_params() -> PhysicsParams:
+    """The settings of a hold test, as opposed to labelling: the evaluation's six-direction test
+    (``evaluate.six_direction``) and the synthesizer's hold check (``optimize.hold_check``) both use
+    them. Labelling's solimp, friction and step; solref "0.02 1" (MuJoCo's default, no per-grasp
+    search); margin 0 (contacts only on touch); no damping on the object's free joint."""
+    return PhysicsParams(margin_m=0.0, joint_damping=0.0, dampratio=1.0)
+
+
 @dataclass
 class Scene:
     """A compiled grasp scene.

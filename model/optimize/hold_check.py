@@ -3,8 +3,8 @@
 The scene is the labelling one (``forcegrasp.model.labelling.scene.build_scene``: 16 static convex
 part hulls, the object free, 1 kg) with the evaluation's contact settings (friction 1, solref
 "0.02 1", the labelling solimp, margin 0, no joint damping, 1 ms step, multi-CCD), the same as
-``forcegrasp.model.evaluate.six_direction.eval_physics`` (restated here so a method does not import
-the evaluation suite). The object must stay within ``threshold_cm`` of its start for
+``forcegrasp.model.evaluate.six_direction.eval_physics``: both read
+``labelling.scene.hold_test_params``, so a method need not import the evaluation suite. The object must stay within ``threshold_cm`` of its start for
 ``duration_s`` under the request's gravity and, when ``six`` is set, under gravity along each of
 +-x, +-y, +-z as well (the six-direction test of the evaluation: a ranking that uses it has seen the
 evaluation's own test, and a report must say so). A direction is stopped as soon as it fails.
@@ -29,19 +29,9 @@ SIX = (
 
 def check_physics():
     """The contact settings of the check (the evaluation's, see the module docstring)."""
-    from forcegrasp.model.labelling.scene import PhysicsParams
+    from forcegrasp.model.labelling.scene import hold_test_params
 
-    return PhysicsParams(
-        friction=(1.0, 0.5, 0.01),
-        timeconst_s=0.02,
-        dampratio=1.0,
-        solimp=(0.7, 0.95, 0.006, 0.5, 2.0),
-        margin_m=0.0,
-        timestep_s=0.001,
-        joint_damping=0.0,
-        mass_kg=1.0,
-        multiccd=True,
-    )
+    return hold_test_params()
 
 
 @dataclass(frozen=True)
