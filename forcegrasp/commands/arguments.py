@@ -3,6 +3,9 @@
 - ``--gravity GX,GY,GZ``: a direction in the mesh file's frame (any length), e.g. ``0,0,-1``; a
   value that starts with a minus needs ``=``: ``--gravity=-1,0,0``. The three-number form
   ``--gravity GX GY GZ`` (once ``evaluate``'s) is still read, with a deprecation note.
+- ``--mano MANO_RIGHT.pkl``: the MANO file to use instead of the open hand, default
+  ``$FORCEGRASP_MANO_PATH`` (``add_mano_argument``).
+- ``missing_inputs``: the one message and exit code (2) for input files that do not exist.
 - ``deprecated_alias``: an old option spelling kept working (``worker --processes`` for
   ``--workers``, ``generate --maps`` for ``--return-maps``), with a note on stderr.
 """
@@ -10,8 +13,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 GRAVITY_METAVAR = "GX,GY,GZ"
@@ -64,6 +69,25 @@ def add_gravity_argument(
         "--gravity", nargs="+", action=_GravityAction, default=default,
         metavar=GRAVITY_METAVAR, help=help + "; a negative first number: --gravity=-1,0,0",
     )  # fmt: skip
+
+
+def add_mano_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """``--mano MANO_RIGHT.pkl`` into ``args.mano`` (a Path or None), default
+    ``$FORCEGRASP_MANO_PATH``."""
+    parser.add_argument(
+        "--mano", type=Path, default=os.environ.get("FORCEGRASP_MANO_PATH") or None,
+        metavar="MANO_RIGHT.pkl", help=help + " (default $FORCEGRASP_MANO_PATH; else the open hand)",
+    )  # fmt: skip
+
+
+def missing_inputs(prog: str, *paths: Path) -> bool:
+    """Print ``PROG: no such file: PATH`` for the first path that is not a file and return True
+    (the command then exits 2); False when all exist."""
+    for p in paths:
+        if not p.is_file():
+            print(f"{prog}: no such file: {p}", file=sys.stderr)
+            return True
+    return False
 
 
 def deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str, **kw: Any) -> None:

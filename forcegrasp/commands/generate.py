@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
-from forcegrasp.commands.arguments import add_gravity_argument, deprecated_alias
+from forcegrasp.commands.arguments import (
+    add_gravity_argument,
+    add_mano_argument,
+    deprecated_alias,
+    missing_inputs,
+)
 
 UNITS_RULE = (
     "Units: grasps.json and the PLY files give every length in metres, in the mesh file's frame "
@@ -40,13 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--return-maps", action="store_true", help="include the per-point maps (REST return_maps)"
     )
     deprecated_alias(parser, "--maps", "--return-maps", nargs=0)
-    parser.add_argument(
-        "--mano",
-        type=Path,
-        default=os.environ.get("FORCEGRASP_MANO_PATH") or None,
-        metavar="MANO_RIGHT.pkl",
-        help="a MANO file to grasp with instead of the open hand (default $FORCEGRASP_MANO_PATH)",
-    )
+    add_mano_argument(parser, "a MANO file to grasp with instead of the open hand")
     parser.add_argument(
         "--out",
         type=Path,
@@ -98,8 +96,7 @@ def run(args: argparse.Namespace) -> int:
             f"forcegrasp generate: {'.'.join(map(str, err['loc']))}: {err['msg']}", file=sys.stderr
         )
         return 2
-    if not args.mesh.is_file():
-        print(f"forcegrasp generate: no such file: {args.mesh}", file=sys.stderr)
+    if missing_inputs("forcegrasp generate", args.mesh):
         return 2
 
     import numpy as np

@@ -10,10 +10,11 @@ arrows for their forces, and a green arrow shows gravity.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
+
+from forcegrasp.commands.arguments import add_mano_argument, missing_inputs
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,21 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default=None,
                         help="the mesh's units (default: as the grasps file says)")  # fmt: skip
-    parser.add_argument(
-        "--mano",
-        type=Path,
-        default=os.environ.get("FORCEGRASP_MANO_PATH") or None,
-        metavar="MANO_RIGHT.pkl",
-        help="the MANO file the grasps were made on (default $FORCEGRASP_MANO_PATH; else the open hand)",
-    )
+    add_mano_argument(parser, "the MANO file the grasps were made on")
 
 
 def run(args: argparse.Namespace) -> int:
     prog = "forcegrasp render"
-    for p in (args.grasps, args.object):
-        if not p.is_file():
-            print(f"{prog}: no such file: {p}", file=sys.stderr)
-            return 2
+    if missing_inputs(prog, args.grasps, args.object):
+        return 2
     from forcegrasp.model.evaluate.grasp_files import GraspFileError
     from forcegrasp.model.objects import MeshError
     from forcegrasp.model.render.draw import contact_sheet, render_grasp

@@ -9,10 +9,11 @@ the force map (``generate --return-maps``), keypoints with their forces, and the
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
+
+from forcegrasp.commands.arguments import add_mano_argument, missing_inputs
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,21 +22,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="HTML file to write")
     parser.add_argument("--units", choices=("auto", "m", "mm"), default=None,
                         help="the mesh's units (default: as the grasps file says)")  # fmt: skip
-    parser.add_argument(
-        "--mano",
-        type=Path,
-        default=os.environ.get("FORCEGRASP_MANO_PATH") or None,
-        metavar="MANO_RIGHT.pkl",
-        help="the MANO file the grasps were made on (default $FORCEGRASP_MANO_PATH; else the open hand)",
-    )
+    add_mano_argument(parser, "the MANO file the grasps were made on")
 
 
 def run(args: argparse.Namespace) -> int:
     prog = "forcegrasp view"
-    for p in (args.grasps, args.object):
-        if not p.is_file():
-            print(f"{prog}: no such file: {p}", file=sys.stderr)
-            return 2
+    if missing_inputs(prog, args.grasps, args.object):
+        return 2
     import numpy as np
 
     from forcegrasp.model import pipeline
