@@ -19,6 +19,7 @@ from __future__ import annotations
 import torch
 
 from forcegrasp.model.hand.constants import FINGER_DISTAL_PART, NUM_PARTS
+from forcegrasp.model.optimize import losses as L
 from forcegrasp.model.optimize.preshapes import PRESHAPES
 
 THUMB_PAD = FINGER_DISTAL_PART["thumb"]
@@ -138,16 +139,9 @@ def inside_hand_penetration_allowed(
 ) -> torch.Tensor:
     """``losses.inside_hand_penetration`` with a per-vertex allowance (B, V) metres: an object point
     inside the hand counts only by how much its depth exceeds its nearest vertex's allowance."""
-    bsz = vertices.shape[0]
-    idx = nearest[..., None].expand(-1, -1, 3)
-    v = torch.gather(vertices, 1, idx)
-    n = torch.gather(normals, 1, idx)
-    p = obj_points.to(vertices.dtype).expand(bsz, -1, -1)
-    diff = p - v
-    signed = (diff * n).sum(-1)
-    close = diff.norm(dim=-1) < max_depth_m
-    allow = torch.gather(allow_v, 1, nearest)
-    return (torch.relu(-signed - allow) * close).sum(-1)
+    return L.inside_hand_penetration(
+        obj_points, vertices, normals, nearest, max_depth_m=max_depth_m, allow_v=allow_v
+    )
 
 
 __all__ = [

@@ -227,6 +227,7 @@ def inside_hand_penetration(
     normals: torch.Tensor,
     nearest: torch.Tensor,
     max_depth_m: float = 0.01,
+    allow_v: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Object points inside the hand: the signed distance to the nearest hand vertex along its normal.
 
@@ -238,6 +239,8 @@ def inside_hand_penetration(
 
     Args:
         obj_points: (N, 3); vertices, normals: (B, V, 3); nearest: (B, N) long.
+        allow_v: optional (B, V) metres: a point counts only by how much its depth exceeds its
+            nearest vertex's allowance (the squeeze's, ``grip``); None: no allowance.
 
     Returns:
         (B,) sum of depths, metres.
@@ -250,6 +253,8 @@ def inside_hand_penetration(
     diff = p - v
     signed = (diff * n).sum(-1)
     close = diff.norm(dim=-1) < max_depth_m
+    if allow_v is not None:
+        signed = signed + torch.gather(allow_v, 1, nearest)
     depth = torch.relu(-signed) * close
     return depth.sum(-1)
 
