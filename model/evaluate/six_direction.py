@@ -23,7 +23,6 @@ stated because the protocol leaves them open (the paper ran IsaacGym):
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any, overload
@@ -100,8 +99,6 @@ class SixDirectionResult:
 def _run_one(
     hand: HandMesh, eobj: EvalObject, duration_s: float, threshold_cm: float, chunk_steps: int
 ) -> SixDirectionResult:
-    import mujoco
-    from mujoco import rollout
 
     depth = penetration_depth(hand, eobj)
     scene_mod = _labelling_scene()
@@ -110,34 +107,13 @@ def _run_one(
         sc = scene_mod.build_scene(hand, eobj.mesh, eobj.parts, (0.0, 0.0, -9.81), params)
     except (ValueError, RuntimeError) as e:
         return SixDirectionResult(False, {}, depth, f"scene: {e}")
-    g = 9.81
-    models = []
-    for _, d in DIRECTIONS:
-        m = copy.copy(sc.model)
-        m.opt.gravity[:] = g * np.asarray(d)
-        models.append(m)
-    data = mujoco.MjData(sc.model)
-    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    s0 = np.zeros(mujoco.mj_stateSize(sc.model, spec))
-    mujoco.mj_getState(sc.model, data, s0, spec)
-    pos = slice(1 + sc.object_qpos_adr, 1 + sc.object_qpos_adr + 3)
-    x0 = s0[pos].copy()
-    n_steps = int(round(duration_s / float(sc.model.opt.timestep)))
-    state = np.repeat(s0[None], len(models), axis=0)
-    peak = np.zeros(len(models))
-    alive = np.arange(len(models))
-    t = 0
+    from forcegrasp.model.labelling.simulate import peak_displacements
+
+    gravities = 9.81 * np.array([d for _, d in DIRECTIONS], dtype=np.float64)
     try:
-        while t < n_steps and alive.size:
-            n = min(chunk_steps, n_steps - t)
-            out, _ = rollout.rollout([models[i] for i in alive], data, state[alive], nstep=n)
-            disp = np.linalg.norm(out[:, :, pos] - x0, axis=-1)  # (alive, n), metres
-            if not np.isfinite(disp).all():
-                return SixDirectionResult(False, {}, depth, "non-finite object state")
-            peak[alive] = np.maximum(peak[alive], disp.max(axis=1))
-            state[alive] = out[:, -1]
-            t += n
-            alive = alive[peak[alive] * 100.0 < threshold_cm]
+        peak = peak_displacements(sc, gravities, duration_s, threshold_cm, chunk_steps)
+    except FloatingPointError as e:
+        return SixDirectionResult(False, {}, depth, str(e))
     except Exception as e:  # mujoco raises plain errors for unstable simulations
         return SixDirectionResult(False, {}, depth, f"mujoco error: {e}")
     disp_cm = {name: float(peak[i] * 100.0) for i, (name, _) in enumerate(DIRECTIONS)}

@@ -75,6 +75,50 @@ def model_with_dampratio(scene: Scene, dampratio: float):
     return m
 
 
+def peak_displacements(
+    scene: Scene,
+    gravities_mps2: np.ndarray,
+    duration_s: float,
+    stop_cm: float,
+    chunk_steps: int = 100,
+) -> np.ndarray:
+    """Hold tests: the scene from its initial state under each gravity vector (K, 3) m/s^2, all at
+    once through ``mujoco.rollout``, in chunks of ``chunk_steps``. A run stops once its object has
+    moved ``stop_cm`` (centimetres) from the start. Returns (K,) the largest displacement of the object's position
+    seen (metres; a stopped run reports the value it was stopped at).
+
+    Raises FloatingPointError on a non-finite state; MuJoCo's own errors pass through."""
+    mujoco = _mujoco()
+    from mujoco import rollout
+
+    g = np.asarray(gravities_mps2, dtype=np.float64).reshape(-1, 3)
+    models = []
+    for gk in g:
+        m = copy.copy(scene.model)
+        m.opt.gravity[:] = gk
+        models.append(m)
+    data = mujoco.MjData(scene.model)
+    s0 = initial_state(scene)
+    pos = slice(1 + scene.object_qpos_adr, 1 + scene.object_qpos_adr + 3)
+    x0 = s0[pos].copy()
+    n_steps = int(round(duration_s / float(scene.model.opt.timestep)))
+    peak = np.zeros(len(models))
+    state = np.repeat(s0[None], len(models), axis=0)
+    alive = np.arange(len(models))
+    t = 0
+    while t < n_steps and alive.size:
+        n = min(chunk_steps, n_steps - t)
+        out, _ = rollout.rollout([models[i] for i in alive], data, state[alive], nstep=n)
+        disp = np.linalg.norm(out[:, :, pos] - x0, axis=-1)  # (alive, n), metres
+        if not np.isfinite(disp).all():
+            raise FloatingPointError("non-finite object state")
+        peak[alive] = np.maximum(peak[alive], disp.max(axis=1))
+        state[alive] = out[:, -1]
+        t += n
+        alive = alive[peak[alive] * 100.0 < stop_cm]
+    return peak
+
+
 def simulate(
     scene: Scene,
     dampratios: np.ndarray,

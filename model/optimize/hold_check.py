@@ -14,7 +14,6 @@ The evaluation's displacement metric stays PyBullet, a different simulator.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,10 +70,8 @@ def hold_test(
     ``duration_s`` under ``gravity_unit`` (and the six axis directions when ``six``)."""
     import time
 
-    import mujoco
-    from mujoco import rollout
-
     from forcegrasp.model.labelling.scene import build_scene
+    from forcegrasp.model.labelling.simulate import peak_displacements
 
     t0 = time.perf_counter()
     g = np.asarray(gravity_unit, dtype=np.float64)
@@ -83,38 +80,16 @@ def hold_test(
         sc = build_scene(hand, object_mesh, object_parts, gravity_mps2 * g, check_physics())
     except (ValueError, RuntimeError) as e:
         return HoldResult(False, float("inf"), seconds=time.perf_counter() - t0, reason=str(e))
-    dirs = [g] + ([np.asarray(d) for d in SIX] if six else [])
-    models = []
-    for d in dirs:
-        m = copy.copy(sc.model)
-        m.opt.gravity[:] = gravity_mps2 * np.asarray(d)
-        models.append(m)
-    data = mujoco.MjData(sc.model)
-    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    s0 = np.zeros(mujoco.mj_stateSize(sc.model, spec))
-    mujoco.mj_getState(sc.model, data, s0, spec)
-    pos = slice(1 + sc.object_qpos_adr, 1 + sc.object_qpos_adr + 3)
-    x0 = s0[pos].copy()
-    n_steps = int(round(duration_s / float(sc.model.opt.timestep)))
-    peak = np.zeros(len(models))
-    state = np.repeat(s0[None], len(models), axis=0)
-    # Run the request's direction first; the six only if it held.
-    groups = [np.array([0])] + ([np.arange(1, len(models))] if six else [])
+    # The request's direction first; the six only if it held.
     try:
-        for gi, alive in enumerate(groups):
-            if gi == 1 and peak[0] * 100.0 >= threshold_cm:
-                break
-            t = 0
-            while t < n_steps and alive.size:
-                n = min(chunk_steps, n_steps - t)
-                out, _ = rollout.rollout([models[i] for i in alive], data, state[alive], nstep=n)
-                disp = np.linalg.norm(out[:, :, pos] - x0, axis=-1)
-                if not np.isfinite(disp).all():
-                    raise FloatingPointError("non-finite object state")
-                peak[alive] = np.maximum(peak[alive], disp.max(axis=1))
-                state[alive] = out[:, -1]
-                t += n
-                alive = alive[peak[alive] * 100.0 < threshold_cm]
+        peak = peak_displacements(sc, gravity_mps2 * g[None], duration_s, threshold_cm, chunk_steps)
+        if six and peak[0] * 100.0 < threshold_cm:
+            six_g = gravity_mps2 * np.asarray(SIX, dtype=np.float64)
+            peak = np.concatenate(
+                [peak, peak_displacements(sc, six_g, duration_s, threshold_cm, chunk_steps)]
+            )
+        else:
+            peak = np.concatenate([peak, np.zeros(len(SIX) if six else 0)])
     except Exception as e:  # mujoco raises plain errors for unstable simulations
         return HoldResult(False, float("inf"), seconds=time.perf_counter() - t0, reason=str(e))
     cm = peak * 100.0
