@@ -4,12 +4,11 @@ and a restarted driver re-queues nothing that is done."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from test_data_v2 import fast_units
-from test_service_harness import RedisServer, Worker, _env
+from test_service_harness import Worker, _env
 
 from forcegrasp.model.data.engine import run_units
 from forcegrasp.model.data.folder import DatasetFolder
@@ -17,18 +16,6 @@ from forcegrasp.service.dataset_queue import INDEX, queue_results
 from forcegrasp.service.jobs import SUCCEEDED
 from forcegrasp.service.queue import Queue
 from forcegrasp.service.settings import Settings
-
-
-@pytest.fixture(params=["sqlite", pytest.param("redis", marks=pytest.mark.redis)])
-def backend(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[dict[str, str]]:
-    if request.param == "sqlite":
-        yield {}
-        return
-    r = RedisServer(tmp_path)
-    try:
-        yield {"FORCEGRASP_REDIS_URL": r.url}
-    finally:
-        r.stop()
 
 
 @pytest.mark.slow

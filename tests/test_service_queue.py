@@ -9,7 +9,6 @@ import json
 import os
 import signal
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,18 +22,6 @@ FAST = {
     "FORCEGRASP_METHODS": "heuristic-wrap",
     "FORCEGRASP_SYNC_MAX_N": "2",
 }
-
-
-@pytest.fixture(params=["sqlite", pytest.param("redis", marks=pytest.mark.redis)])
-def backend(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[dict[str, str]]:
-    if request.param == "sqlite":
-        yield {}
-        return
-    r = RedisServer(tmp_path)
-    try:
-        yield {"FORCEGRASP_REDIS_URL": r.url}
-    finally:
-        r.stop()
 
 
 def wait_job(
