@@ -40,11 +40,12 @@ def checkpoint_path() -> Path:
 class SampledMaps:
     """Generator samples for one object. Shapes: B grasps, N points.
 
-    contact (B, N) in [0, 1]; part (B, N) int 0..15; force (B, N) newtons (soft-argmax decoded)."""
+    contact (B, N) in [0, 1]; part (B, N) int 0..15; force (B, N) newtons (soft-argmax decoded),
+    None from a generator without the force branch (``GeneratorConfig.force_branch=False``)."""
 
     contact: np.ndarray
     part: np.ndarray
-    force: np.ndarray
+    force: np.ndarray | None
 
 
 def sample_maps(
@@ -60,12 +61,15 @@ def sample_maps(
     pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)[None].repeat(n, 1, 1)
     nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)[None].repeat(n, 1, 1)
     out = model.sample(pts, nrm, generator=torch.Generator().manual_seed(int(seed)))
-    force = bins.decode(torch.softmax(out.force_logits, -1))
-    assert isinstance(force, torch.Tensor)
+    force = None
+    if out.force_logits is not None:
+        decoded = bins.decode(torch.softmax(out.force_logits, -1))
+        assert isinstance(decoded, torch.Tensor)
+        force = decoded.numpy().astype(np.float64)
     return SampledMaps(
         contact=out.contact.numpy().astype(np.float64),
         part=out.part.numpy().astype(np.int64),
-        force=force.numpy().astype(np.float64),
+        force=force,
     )
 
 
@@ -81,6 +85,8 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
     threshold), naming the largest contact likelihood the generator predicted."""
     from forcegrasp.model.keypoints import select_keypoints
 
+    if maps.force is None:
+        raise ValueError("the maps carry no force (a generator without the force branch)")
     kps = []
     for i in range(maps.contact.shape[0]):
         kp = select_keypoints(
@@ -117,6 +123,7 @@ def force_aware_grasps(
     g_mps2 = gravity_from_direction(gravity)
     maps = sample_maps(model, bins, obj, n, g_mps2, seed)
     kps = keypoints_for_maps(obj, maps, g_mps2)
+    assert maps.force is not None  # keypoints_for_maps refuses maps without force
     per_grasp = [(maps.contact[i], maps.part[i], maps.force[i]) for i in range(n)]
     res = optimize_grasp(
         obj, per_grasp, kps, layer=layer, batch_size=n, seed=seed, config=optim_config

@@ -1,6 +1,7 @@
 """``forcegrasp train``: train the force-aware generator on data set shards (v2, or v1).
 
-A named recipe (``--config paper`` or ``cpu``) with any field overridden; validation split by
+A named recipe (``--config paper``, ``cpu``, or ``cpu-no-force``: the ``cpu`` recipe without the
+force branch, for the ``no-force`` ablation) with any field overridden; validation split by
 object (``--val-fraction``); one CSV row per epoch (``--csv``, default ``<out>.csv``); a checkpoint
 every ``--save-every`` epochs that ``--resume`` continues from; the best validation checkpoint as
 ``<out stem>.best.pt``.
@@ -13,11 +14,15 @@ import dataclasses
 import sys
 from pathlib import Path
 
+# the names of ``forcegrasp.model.generator.train.CONFIGS`` (kept here so that the parser does not
+# import torch; a test checks that the two agree)
+CONFIG_NAMES = ("paper", "cpu", "cpu-no-force")
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", type=Path, nargs="+", help="data set folders or .npz shards (v2, or v1)")
     p.add_argument("--out", required=True, type=Path, help="checkpoint file to write")
-    p.add_argument("--config", choices=("paper", "cpu"), default="paper", help="named recipe")
+    p.add_argument("--config", choices=CONFIG_NAMES, default="paper", help="named recipe")
     p.add_argument("--epochs", type=int, default=None)
     p.add_argument("--batch-size", type=int, default=None)
     p.add_argument("--lr", type=float, default=None)

@@ -13,6 +13,10 @@ branch collapsed to "zero force everywhere" within three epochs and never left i
 ``force_loss="ce"`` (cross-entropy over the bins, weighted the same way) is offered beside it: the
 L1 on bin vectors has a small gradient near a uniform prediction and learned slowly here (see
 ``tests/test_generator.py``).
+
+Without the force branch (``out.force_logits is None``, the paper's ablation 1) L_force and
+L_stability are left out (the stability loss is a function of the predicted forces): the terms dict
+then has no ``force`` and no ``stability`` key.
 """
 
 from __future__ import annotations
@@ -66,25 +70,45 @@ def generator_loss(
     cw = 1.0 + w.contact_boost * contact
     l_c = (cw * (out.contact - contact).abs()).mean(-1)
     l_part = F.cross_entropy(out.part_logits.transpose(1, 2), part, reduction="none").mean(-1)
-    probs = torch.softmax(out.force_logits, -1)
+    rec = l_c + w.part * l_part
+    terms = {"contact": float(l_c.detach().mean()), "part": float(l_part.detach().mean())}
+    if out.force_logits is None:  # no force branch: no force term, no stability term
+        total = sample_weight * (w.rec * rec + kl_w * out.kl)
+    else:
+        l_f, l_stab = _force_terms(
+            out.force_logits, out.contact, bins, points, normals, force, cw, w
+        )
+        rec = rec + l_f
+        total = sample_weight * (w.rec * rec + kl_w * out.kl + w.stability * l_stab)
+        terms["force"] = float(l_f.detach().mean())
+        terms["stability"] = float(l_stab.detach().mean())
+    terms["kl"] = float(out.kl.detach().mean())
+    return total.mean(), terms
+
+
+def _force_terms(
+    force_logits: torch.Tensor,
+    contact_hat: torch.Tensor,
+    bins: ForceBins,
+    points: torch.Tensor,
+    normals: torch.Tensor,
+    force: torch.Tensor,
+    cw: torch.Tensor,
+    w: LossWeights,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """L_force and L_stability per sample, each (B,): ``force_logits (B, N, S)``,
+    ``contact_hat (B, N)`` the predicted contact, ``force (B, N)`` newtons, ``cw (B, N)`` the
+    (1 + 5 c) weights."""
+    probs = torch.softmax(force_logits, -1)
     f_hat = bins.decode(probs)
     onehot = bins.encode(force)
     assert isinstance(f_hat, torch.Tensor) and isinstance(onehot, torch.Tensor)
     if w.force_loss == "l1":
         l_f = (cw * (probs - onehot.to(probs.dtype)).abs().sum(-1)).mean(-1)
     elif w.force_loss == "ce":
-        ce = F.cross_entropy(out.force_logits.transpose(1, 2), onehot.argmax(-1), reduction="none")
+        ce = F.cross_entropy(force_logits.transpose(1, 2), onehot.argmax(-1), reduction="none")
         l_f = (cw * ce).mean(-1)
     else:
         raise ValueError(f"force_loss must be 'l1' or 'ce', got {w.force_loss!r}")
-    l_stab = stability_loss(points, normals, f_hat * out.contact, form="log")
-    rec = l_c + w.part * l_part + l_f
-    total = sample_weight * (w.rec * rec + kl_w * out.kl + w.stability * l_stab)
-    terms = {
-        "contact": float(l_c.detach().mean()),
-        "part": float(l_part.detach().mean()),
-        "force": float(l_f.detach().mean()),
-        "stability": float(l_stab.detach().mean()),
-        "kl": float(out.kl.detach().mean()),
-    }
-    return total.mean(), terms
+    l_stab = stability_loss(points, normals, f_hat * contact_hat, form="log")
+    return l_f, l_stab

@@ -3,6 +3,11 @@
 Paper, "Generator Structure and Training Losses": the positions and normals of the sampled object
 points go through PointNet++; its features condition every encoder and decoder of three cVAEs
 (contact likelihood, hand part, normal-force bin), each stage also conditioned on the maps before it.
+
+``GeneratorConfig(force_branch=False)`` is the paper's ablation 1 ("no force prediction in training
+and inference"): the network has no force cVAE at all (no encoder, no decoder, no weights), so its
+outputs carry ``force_logits = None``; the losses then have no force and no stability term (the
+latter needs forces). Downstream code asks ``GeneratorOutput.has_force`` / the config.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ class GeneratorConfig:
     num_force_bins: int = 16
     hidden: int = 128
     pointnet: PointNet2Config = PointNet2Config()
+    force_branch: bool = True  # False: ablation without the force cVAE (no force output)
 
 
 @dataclass
@@ -35,14 +41,19 @@ class GeneratorOutput:
     Attributes:
         contact: (B, N) contact likelihood in [0, 1].
         part_logits: (B, N, 16).
-        force_logits: (B, N, S) normal-force bin logits.
-        kl: (B,) summed KL of the three stages (zero at inference).
+        force_logits: (B, N, S) normal-force bin logits; None from a generator without the force
+            branch (``GeneratorConfig.force_branch=False``).
+        kl: (B,) summed KL of the stages (zero at inference).
     """
 
     contact: torch.Tensor
     part_logits: torch.Tensor
-    force_logits: torch.Tensor
+    force_logits: torch.Tensor | None
     kl: torch.Tensor
+
+    @property
+    def has_force(self) -> bool:
+        return self.force_logits is not None
 
     @property
     def part(self) -> torch.Tensor:
@@ -58,9 +69,11 @@ class ForceAwareGenerator(nn.Module):
         self.backbone = PointNet2(c.pointnet)
         self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden)
         self.part_vae = StageCVAE(d, 1, c.num_parts, c.num_parts, c.latent_dim, c.hidden)
-        self.force_vae = StageCVAE(
-            d, 1 + c.num_parts, c.num_force_bins, c.num_force_bins, c.latent_dim, c.hidden
-        )
+        self.force_vae: StageCVAE | None = None
+        if c.force_branch:
+            self.force_vae = StageCVAE(
+                d, 1 + c.num_parts, c.num_force_bins, c.num_force_bins, c.latent_dim, c.hidden
+            )
 
     def forward(
         self,
@@ -75,7 +88,8 @@ class ForceAwareGenerator(nn.Module):
 
         Args:
             points: (B, N, 3) metres, centred on the centre of mass. normals: (B, N, 3).
-            contact: (B, N) in [0, 1]. part: (B, N) long 0..15. force_onehot: (B, N, S).
+            contact: (B, N) in [0, 1]. part: (B, N) long 0..15. force_onehot: (B, N, S) (not
+            read without the force branch).
             grouping: ``self.backbone.grouping(points)`` computed beforehand (cached), or None.
         """
         feats, _ = self.backbone(points, normals, grouping)
@@ -85,10 +99,13 @@ class ForceAwareGenerator(nn.Module):
         c_logit = self.contact_vae.decode(feats, None, reparameterise(mu1, lv1))
         mu2, lv2 = self.part_vae.encode(feats, c_in, p_in)
         p_logit = self.part_vae.decode(feats, c_in, reparameterise(mu2, lv2))
-        cond3 = torch.cat([c_in, p_in], -1)
-        mu3, lv3 = self.force_vae.encode(feats, cond3, force_onehot)
-        f_logit = self.force_vae.decode(feats, cond3, reparameterise(mu3, lv3))
-        kl = kl_divergence(mu1, lv1) + kl_divergence(mu2, lv2) + kl_divergence(mu3, lv3)
+        kl = kl_divergence(mu1, lv1) + kl_divergence(mu2, lv2)
+        f_logit = None
+        if self.force_vae is not None:
+            cond3 = torch.cat([c_in, p_in], -1)
+            mu3, lv3 = self.force_vae.encode(feats, cond3, force_onehot)
+            f_logit = self.force_vae.decode(feats, cond3, reparameterise(mu3, lv3))
+            kl = kl + kl_divergence(mu3, lv3)
         return GeneratorOutput(torch.sigmoid(c_logit[..., 0]), p_logit, f_logit, kl)
 
     @torch.no_grad()
@@ -108,6 +125,8 @@ class ForceAwareGenerator(nn.Module):
         contact = torch.sigmoid(self.contact_vae.decode(feats, None, z())[..., 0])
         c_in = contact.unsqueeze(-1)
         p_logit = self.part_vae.decode(feats, c_in, z())
-        p_in = F.one_hot(p_logit.argmax(-1), self.config.num_parts).to(feats.dtype)
-        f_logit = self.force_vae.decode(feats, torch.cat([c_in, p_in], -1), z())
+        f_logit = None
+        if self.force_vae is not None:
+            p_in = F.one_hot(p_logit.argmax(-1), self.config.num_parts).to(feats.dtype)
+            f_logit = self.force_vae.decode(feats, torch.cat([c_in, p_in], -1), z())
         return GeneratorOutput(contact, p_logit, f_logit, torch.zeros(b, dtype=feats.dtype))

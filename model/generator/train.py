@@ -2,9 +2,12 @@
 
 Paper / authors' configuration: Adam, lr 1e-3, 100 epochs; KL weight ramped over the first epoch;
 force bins fitted on the training forces (mu, sigma of log F). A checkpoint is one ``torch.save``'d
-dict: ``state_dict``, ``config`` (GeneratorConfig as a dict), ``bins`` (ForceBins.to_dict()) and,
-when written by a training run, ``train_state`` (epoch, optimiser, random states, history) so that
-``train_generator(..., resume=True)`` continues it. ``CONFIGS`` holds the named recipes.
+dict: ``state_dict``, ``config`` (GeneratorConfig as a dict), ``bins`` (ForceBins.to_dict()),
+``mean_contact_force_n`` when written by a training run (``mean_contact_force``: the paper's
+"average predictor" value; absent in older files) and, from a training run, ``train_state``
+(epoch, optimiser, random states, history) so that ``train_generator(..., resume=True)`` continues
+it. ``checkpoint_info`` reads the metadata without building the network. ``CONFIGS`` holds the
+named recipes.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 import torch
 
 from forcegrasp.model.data.samples import LabelledSample
-from forcegrasp.model.force_bins import ForceBins
+from forcegrasp.model.force_bins import BINS_THRESHOLD, ForceBins
 
 from .losses import LossWeights, generator_loss, kl_weight
 from .network import ForceAwareGenerator, GeneratorConfig
@@ -47,14 +50,17 @@ class TrainConfig:
 # "cpu": for a 2-core machine: 1024 points, narrower layers and fewer centres, cross-entropy force
 # loss (the trial runs' choice: it learned the bins where L1 on bin vectors barely moved, see
 # tests/test_generator.py). Its time to the best validation loss is not measured yet.
+# "cpu-no-force": the "cpu" recipe without the force branch (the paper's ablation 1, ``no-force``).
+_CPU_TRAIN = TrainConfig(
+    epochs=40, batch_size=16, lr=1e-3, n_points=1024, weights=LossWeights(force_loss="ce")
+)
+_CPU_NET = GeneratorConfig(
+    hidden=64, pointnet=PointNet2Config(sa1=(256, 0.2, 32), sa2=(64, 0.4, 32))
+)
 CONFIGS: dict[str, tuple[TrainConfig, GeneratorConfig]] = {
     "paper": (TrainConfig(), GeneratorConfig()),
-    "cpu": (
-        TrainConfig(
-            epochs=40, batch_size=16, lr=1e-3, n_points=1024, weights=LossWeights(force_loss="ce")
-        ),
-        GeneratorConfig(hidden=64, pointnet=PointNet2Config(sa1=(256, 0.2, 32), sa2=(64, 0.4, 32))),
-    ),
+    "cpu": (_CPU_TRAIN, _CPU_NET),
+    "cpu-no-force": (_CPU_TRAIN, dataclasses.replace(_CPU_NET, force_branch=False)),
 }
 
 
@@ -65,6 +71,20 @@ class TrainResult:
     history: list[
         dict[str, float]
     ]  # one row per epoch: mean loss and terms (val_* with validation)
+    mean_contact_force_n: float = float("nan")  # ``mean_contact_force`` of the training samples
+
+
+def mean_contact_force(
+    samples: Sequence[LabelledSample], contact_threshold: float = BINS_THRESHOLD
+) -> float:
+    """The training mean contact force, newtons: the mean labelled force over every point of
+    ``samples`` with labelled contact likelihood above ``contact_threshold`` (the protocol's 0.22,
+    as for the force bins), zero-force points included. The paper's "average predictor" predicts
+    this value everywhere; NaN when no point is in contact."""
+    f = np.concatenate([np.asarray(s.force, dtype=np.float64).reshape(-1) for s in samples])
+    c = np.concatenate([np.asarray(s.contact, dtype=np.float64).reshape(-1) for s in samples])
+    sel = c > contact_threshold
+    return float(f[sel].mean()) if sel.any() else float("nan")
 
 
 def _stack(
@@ -198,6 +218,7 @@ def train_generator(
         bins = ForceBins.fit(
             np.concatenate([s.force for s in samples]), np.concatenate([s.contact for s in samples])
         )
+    mean_f = mean_contact_force(samples)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     data = _stack(samples, bins, cfg.n_points)
     cache = GroupingCache(model, data["points"], _keys(samples)) if cfg.cache_grouping else None
@@ -251,14 +272,14 @@ def train_generator(
             _append_csv(csv_path, epoch + 1, {**row, "seconds": time.perf_counter() - t0})
         if save_path is not None and val_data is not None and row["val_loss"] < best:
             best = row["val_loss"]
-            save_checkpoint(_best_path(save_path), model, bins)
+            save_checkpoint(_best_path(save_path), model, bins, mean_contact_force_n=mean_f)
         if save_every > 0 and save_path is not None and (epoch + 1) % save_every == 0:
             now = _train_state(epoch + 1, step, opt, history, best, rng, cfg)
-            save_checkpoint(save_path, model, bins, now)
+            save_checkpoint(save_path, model, bins, now, mean_contact_force_n=mean_f)
     if save_path is not None:  # the end: weights plus the state to go on with more epochs
         end = _train_state(max(first_epoch, cfg.epochs), step, opt, history, best, rng, cfg)
-        save_checkpoint(save_path, model, bins, end)
-    return TrainResult(model, bins, history)
+        save_checkpoint(save_path, model, bins, end, mean_contact_force_n=mean_f)
+    return TrainResult(model, bins, history, mean_f)
 
 
 def _train_state(
@@ -315,9 +336,11 @@ def save_checkpoint(
     model: ForceAwareGenerator,
     bins: ForceBins,
     train_state: dict[str, Any] | None = None,
+    mean_contact_force_n: float | None = None,
 ) -> None:
     """Write the checkpoint atomically (a temporary file, then a rename): a kill while saving
-    leaves the previous checkpoint whole. ``train_state``: what ``resume`` needs."""
+    leaves the previous checkpoint whole. ``train_state``: what ``resume`` needs.
+    ``mean_contact_force_n``: the training mean contact force (``mean_contact_force``), newtons."""
     import os
 
     ckpt: dict[str, Any] = {
@@ -326,6 +349,8 @@ def save_checkpoint(
         "bins": bins.to_dict(),
         "format": "forcegrasp-generator/1",
     }
+    if mean_contact_force_n is not None and np.isfinite(mean_contact_force_n):
+        ckpt["mean_contact_force_n"] = float(mean_contact_force_n)
     if train_state is not None:
         ckpt["train_state"] = train_state
     p = Path(path)
@@ -342,6 +367,49 @@ def load_checkpoint(path: str | Path) -> tuple[ForceAwareGenerator, ForceBins]:
     model = _model_from(ckpt)
     model.eval()
     return model, ForceBins.from_dict(ckpt["bins"])
+
+
+@dataclass(frozen=True)
+class CheckpointInfo:
+    """What a checkpoint says about itself (no network is built).
+
+    Attributes:
+        config: the GeneratorConfig fields as a dict (``force_branch`` filled in as True for files
+            written before it existed).
+        bins: ``ForceBins.to_dict()``.
+        mean_contact_force_n: the training mean contact force, newtons; None in older files.
+        epochs: epochs trained (None without a training state).
+        history: one row per epoch (``train_generator``'s), empty without a training state.
+        train_config: the TrainConfig as a dict, or None.
+    """
+
+    config: dict[str, Any]
+    bins: dict[str, Any]
+    mean_contact_force_n: float | None
+    epochs: int | None
+    history: list[dict[str, float]]
+    train_config: dict[str, Any] | None
+
+    @property
+    def force_branch(self) -> bool:
+        return bool(self.config.get("force_branch", True))
+
+
+def checkpoint_info(path: str | Path) -> CheckpointInfo:
+    """Read a checkpoint's metadata (weights only: no pickled code is run)."""
+    ckpt: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=True)
+    if ckpt.get("format") != "forcegrasp-generator/1":
+        raise ValueError(f"{path}: not a forcegrasp generator checkpoint")
+    state = ckpt.get("train_state") or {}
+    mean = ckpt.get("mean_contact_force_n")
+    return CheckpointInfo(
+        config={"force_branch": True, **dict(ckpt["config"])},
+        bins=dict(ckpt["bins"]),
+        mean_contact_force_n=None if mean is None else float(mean),
+        epochs=int(state["epoch"]) if "epoch" in state else None,
+        history=[dict(r) for r in state.get("history", [])],
+        train_config=state.get("config"),
+    )
 
 
 def _model_from(ckpt: dict[str, Any]) -> ForceAwareGenerator:
