@@ -118,14 +118,28 @@ def force_aware_grasps(
 ) -> tuple[SampledMaps, list[Any], Any]:
     """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
     ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it)."""
-    from forcegrasp.model.optimize import optimize_grasp
-
     g_mps2 = gravity_from_direction(gravity)
     maps = sample_maps(model, bins, obj, n, g_mps2, seed)
     kps = keypoints_for_maps(obj, maps, g_mps2)
-    assert maps.force is not None  # keypoints_for_maps refuses maps without force
-    per_grasp = [(maps.contact[i], maps.part[i], maps.force[i]) for i in range(n)]
-    res = optimize_grasp(
-        obj, per_grasp, kps, layer=layer, batch_size=n, seed=seed, config=optim_config
+    return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+
+
+def optimise_on_maps(
+    obj: GraspObject,
+    maps: SampledMaps,
+    kps: list[Any],
+    seed: int,
+    layer: Any = None,
+    optim_config: Any = None,
+) -> Any:
+    """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp);
+    maps without force (``maps.force`` None) go in with zero force (the optimiser's losses do not
+    read the force map; the keypoints carry what forces there are)."""
+    from forcegrasp.model.optimize import optimize_grasp
+
+    b = maps.contact.shape[0]
+    force = maps.force if maps.force is not None else np.zeros_like(maps.contact)
+    per_grasp = [(maps.contact[i], maps.part[i], force[i]) for i in range(b)]
+    return optimize_grasp(
+        obj, per_grasp, kps, layer=layer, batch_size=b, seed=seed, config=optim_config
     )
-    return maps, kps, res

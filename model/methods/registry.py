@@ -3,8 +3,9 @@ the CLI) and by the HO3D benchmark (``evaluate.benchmark.run_benchmark``, ``forc
 
 ``register_method(name, factory)`` with ``factory() -> GraspMethod`` (``.base``); ``get_method``
 builds and loads it once per process. Built in: ``physics``, ``physics-checked``, ``palm-under``,
-``heuristic-wrap``, and ``force-aware`` when a generator checkpoint exists
-(``register_force_aware``).
+``heuristic-wrap``, ``force-aware`` and its ablation ``avg-force`` when a generator checkpoint
+exists (``register_force_aware``), and the ablation ``no-force`` when a no-force checkpoint exists
+(``register_ablations``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from forcegrasp.model.methods.ablations import (
+    AvgForceMethod,
+    NoForceMethod,
+    no_force_checkpoint_exists,
+)
 from forcegrasp.model.methods.base import GraspMethod
 from forcegrasp.model.methods.force_aware import ForceAwareMethod, checkpoint_exists
 from forcegrasp.model.methods.physics import (
@@ -118,12 +124,23 @@ def register_force_aware() -> None:
         register_method("force-aware", ForceAwareMethod)
 
 
+def register_ablations() -> None:
+    """The paper's force ablations (``forcegrasp.model.ablations``): ``avg-force`` when the
+    force-aware checkpoint exists (it uses that one), ``no-force`` when its own checkpoint does
+    (``$FORCEGRASP_NO_FORCE_CHECKPOINT`` or the shipped ``no_force.pt``)."""
+    if checkpoint_exists():
+        register_method("avg-force", AvgForceMethod)
+    if no_force_checkpoint_exists():
+        register_method("no-force", NoForceMethod)
+
+
 def _register_builtins() -> None:
     register_method("physics", PhysicsMethod)
     register_method("physics-checked", PhysicsCheckedMethod)
     for name in REFERENCE_METHODS:
         register_method(name, _reference(name))
     register_force_aware()
+    register_ablations()
 
 
 _register_builtins()

@@ -1,0 +1,110 @@
+"""``no-force`` and ``avg-force``: the paper's force ablations (``forcegrasp.model.ablations``),
+adapted to ``GraspMethod``. Each is registered only when its checkpoint exists."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from forcegrasp.model.methods.base import (
+    CanonicalGrasps,
+    MethodUnavailable,
+    Progress,
+    hand_layer,
+)
+from forcegrasp.model.objects.types import GraspObject
+
+
+def _grasps(maps: Any, kps: list[Any], res: Any, n: int, with_forces: bool) -> CanonicalGrasps:
+    return CanonicalGrasps(
+        hand=res.hand,
+        keypoint_parts=[np.asarray(k.parts) for k in kps],
+        keypoint_points=[np.asarray(k.targets) for k in kps],
+        keypoint_forces=[np.asarray(k.forces) for k in kps] if with_forces else None,
+        contact=maps.contact,
+        part=maps.part,
+        force=maps.force,
+        energies=[
+            {k: float(v[i]) for k, v in res.losses.items()}
+            | ({"kp_energy": float(kps[i].energy)} if with_forces else {})
+            for i in range(n)
+        ],
+    )
+
+
+class NoForceMethod:
+    """Generator without the force branch, keypoints without forces (``no_force_checkpoint_path``)."""
+
+    name = "no-force"
+
+    def load(self) -> None:
+        from forcegrasp.model.ablations import no_force_checkpoint_path
+        from forcegrasp.model.generator.train import load_checkpoint
+
+        path = no_force_checkpoint_path()
+        if not path.is_file():
+            raise MethodUnavailable(f"no no-force generator checkpoint at {path}")
+        model, bins = load_checkpoint(path)
+        if model.config.force_branch:
+            raise MethodUnavailable(
+                f"{path} has a force branch: no-force needs a generator trained without it "
+                "(forcegrasp train --config cpu-no-force)"
+            )
+        self._model, self._bins = model, bins
+        hand_layer()
+
+    def synthesize(
+        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
+    ) -> CanonicalGrasps:
+        from forcegrasp.model.ablations import no_force_grasps
+
+        maps, kps, res = no_force_grasps(
+            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer()
+        )
+        if progress is not None:
+            progress(1.0)
+        return _grasps(maps, kps, res, n, with_forces=False)
+
+
+class AvgForceMethod:
+    """The force-aware checkpoint with its forces replaced by the training mean contact force."""
+
+    name = "avg-force"
+
+    def load(self) -> None:
+        from forcegrasp.model.force_aware import checkpoint_path
+        from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
+
+        path = checkpoint_path()
+        if not path.is_file():
+            raise MethodUnavailable(f"no generator checkpoint at {path}")
+        mean = checkpoint_info(path).mean_contact_force_n
+        if mean is None:
+            raise MethodUnavailable(
+                f"{path} records no training mean contact force (written before "
+                "mean_contact_force_n existed): retrain or re-save it with the mean"
+            )
+        self._model, self._bins = load_checkpoint(path)
+        if not self._model.config.force_branch:
+            raise MethodUnavailable(f"{path} has no force branch: avg-force needs the full one")
+        self._mean = mean
+        hand_layer()
+
+    def synthesize(
+        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
+    ) -> CanonicalGrasps:
+        from forcegrasp.model.ablations import avg_force_grasps
+
+        maps, kps, res = avg_force_grasps(
+            self._model, self._bins, self._mean, obj, n, gravity, seed, layer=hand_layer()
+        )
+        if progress is not None:
+            progress(1.0)
+        return _grasps(maps, kps, res, n, with_forces=True)
+
+
+def no_force_checkpoint_exists() -> bool:
+    from forcegrasp.model.ablations import no_force_checkpoint_path
+
+    return no_force_checkpoint_path().is_file()
