@@ -105,7 +105,7 @@ def test_a_checkpoint_without_the_new_keys_still_loads(tmp_path) -> None:
     assert loaded.config.force_branch is True and loaded.force_vae is not None
     info = checkpoint_info(tmp_path / "old.pt")
     assert info.force_branch and info.mean_contact_force_n is None
-    assert info.epochs is None and info.history == []
+    assert info.epochs is None and info.history == [] and info.data is None
 
 
 def test_mean_contact_force_is_the_mean_over_labelled_contact_points() -> None:
@@ -137,6 +137,9 @@ def test_training_writes_the_mean_into_every_checkpoint(tmp_path) -> None:
     info = checkpoint_info(tmp_path / "g.pt")
     assert info.epochs == 2 and len(info.history) == 2 and "val_loss" in info.history[0]
     assert info.train_config is not None and info.train_config["epochs"] == 2
+    assert info.data == {
+        "train_samples": 4, "val_samples": 1, "train_objects": 1, "val_objects": ["object"]
+    }  # fmt: skip
 
 
 def test_cpu_no_force_recipe_is_cpu_without_the_branch() -> None:

@@ -3,8 +3,9 @@
 Paper / authors' configuration: Adam, lr 1e-3, 100 epochs; KL weight ramped over the first epoch;
 force bins fitted on the training forces (mu, sigma of log F). A checkpoint is one ``torch.save``'d
 dict: ``state_dict``, ``config`` (GeneratorConfig as a dict), ``bins`` (ForceBins.to_dict()),
-``mean_contact_force_n`` when written by a training run (``mean_contact_force``: the paper's
-"average predictor" value; absent in older files) and, from a training run, ``train_state``
+``mean_contact_force_n`` and ``data`` when written by a training run (``mean_contact_force``: the
+paper's "average predictor" value; ``data``: sample counts and the held-out object names, so an
+evaluation can find them again; both absent in older files) and, from a training run, ``train_state``
 (epoch, optimiser, random states, history) so that ``train_generator(..., resume=True)`` continues
 it. ``checkpoint_info`` reads the metadata without building the network. ``CONFIGS`` holds the
 named recipes.
@@ -219,6 +220,7 @@ def train_generator(
             np.concatenate([s.force for s in samples]), np.concatenate([s.contact for s in samples])
         )
     mean_f = mean_contact_force(samples)
+    data_info = _data_info(samples, val_samples)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     data = _stack(samples, bins, cfg.n_points)
     cache = GroupingCache(model, data["points"], _keys(samples)) if cfg.cache_grouping else None
@@ -272,14 +274,28 @@ def train_generator(
             _append_csv(csv_path, epoch + 1, {**row, "seconds": time.perf_counter() - t0})
         if save_path is not None and val_data is not None and row["val_loss"] < best:
             best = row["val_loss"]
-            save_checkpoint(_best_path(save_path), model, bins, mean_contact_force_n=mean_f)
+            save_checkpoint(
+                _best_path(save_path), model, bins, mean_contact_force_n=mean_f, data=data_info
+            )
         if save_every > 0 and save_path is not None and (epoch + 1) % save_every == 0:
             now = _train_state(epoch + 1, step, opt, history, best, rng, cfg)
-            save_checkpoint(save_path, model, bins, now, mean_contact_force_n=mean_f)
+            save_checkpoint(
+                save_path, model, bins, now, mean_contact_force_n=mean_f, data=data_info
+            )
     if save_path is not None:  # the end: weights plus the state to go on with more epochs
         end = _train_state(max(first_epoch, cfg.epochs), step, opt, history, best, rng, cfg)
-        save_checkpoint(save_path, model, bins, end, mean_contact_force_n=mean_f)
+        save_checkpoint(save_path, model, bins, end, mean_contact_force_n=mean_f, data=data_info)
     return TrainResult(model, bins, history, mean_f)
+
+
+def _data_info(train: Sequence[LabelledSample], val: Sequence[LabelledSample]) -> dict[str, Any]:
+    """What a checkpoint records of its data: counts and the held-out (validation) objects."""
+    return {
+        "train_samples": len(train),
+        "val_samples": len(val),
+        "train_objects": len({s.object for s in train}),
+        "val_objects": sorted({s.object for s in val}),
+    }
 
 
 def _train_state(
@@ -337,10 +353,12 @@ def save_checkpoint(
     bins: ForceBins,
     train_state: dict[str, Any] | None = None,
     mean_contact_force_n: float | None = None,
+    data: dict[str, Any] | None = None,
 ) -> None:
     """Write the checkpoint atomically (a temporary file, then a rename): a kill while saving
     leaves the previous checkpoint whole. ``train_state``: what ``resume`` needs.
-    ``mean_contact_force_n``: the training mean contact force (``mean_contact_force``), newtons."""
+    ``mean_contact_force_n``: the training mean contact force (``mean_contact_force``), newtons.
+    ``data``: counts and held-out objects of the training data (``train_generator`` writes it)."""
     import os
 
     ckpt: dict[str, Any] = {
@@ -351,6 +369,8 @@ def save_checkpoint(
     }
     if mean_contact_force_n is not None and np.isfinite(mean_contact_force_n):
         ckpt["mean_contact_force_n"] = float(mean_contact_force_n)
+    if data is not None:
+        ckpt["data"] = data
     if train_state is not None:
         ckpt["train_state"] = train_state
     p = Path(path)
@@ -381,6 +401,8 @@ class CheckpointInfo:
         epochs: epochs trained (None without a training state).
         history: one row per epoch (``train_generator``'s), empty without a training state.
         train_config: the TrainConfig as a dict, or None.
+        data: ``train_samples``, ``val_samples``, ``train_objects`` (counts) and ``val_objects``
+            (the held-out object names) of the training run; None in older files.
     """
 
     config: dict[str, Any]
@@ -389,6 +411,7 @@ class CheckpointInfo:
     epochs: int | None
     history: list[dict[str, float]]
     train_config: dict[str, Any] | None
+    data: dict[str, Any] | None = None
 
     @property
     def force_branch(self) -> bool:
@@ -409,6 +432,7 @@ def checkpoint_info(path: str | Path) -> CheckpointInfo:
         epochs=int(state["epoch"]) if "epoch" in state else None,
         history=[dict(r) for r in state.get("history", [])],
         train_config=state.get("config"),
+        data=ckpt.get("data"),
     )
 
 
