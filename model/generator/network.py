@@ -130,3 +130,27 @@ class ForceAwareGenerator(nn.Module):
             p_in = F.one_hot(p_logit.argmax(-1), self.config.num_parts).to(feats.dtype)
             f_logit = self.force_vae.decode(feats, torch.cat([c_in, p_in], -1), z())
         return GeneratorOutput(contact, p_logit, f_logit, torch.zeros(b, dtype=feats.dtype))
+
+    @torch.no_grad()
+    def sample_force_given(
+        self,
+        points: torch.Tensor,
+        normals: torch.Tensor,
+        contact: torch.Tensor,
+        part: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """The force stage alone, conditioned on given contact and part maps (e.g. a label's) with
+        its latent drawn from N(0, I): how well the forces are predicted where the contact is known.
+
+        ``points, normals (B, N, 3)``, ``contact (B, N)``, ``part (B, N)`` long -> force logits
+        ``(B, N, S)``. Raises ``ValueError`` without the force branch.
+        """
+        if self.force_vae is None:
+            raise ValueError("this generator has no force branch")
+        feats, _ = self.backbone(points, normals)
+        b, L = points.shape[0], self.config.latent_dim
+        z = torch.randn(b, L, generator=generator, dtype=feats.dtype).to(feats.device)
+        p_in = F.one_hot(part, self.config.num_parts).to(feats.dtype)
+        cond = torch.cat([contact.to(feats.dtype).unsqueeze(-1), p_in], -1)
+        return self.force_vae.decode(feats, cond, z)
