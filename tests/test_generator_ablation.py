@@ -137,6 +137,7 @@ def test_training_writes_the_mean_into_every_checkpoint(tmp_path) -> None:
     info = checkpoint_info(tmp_path / "g.pt")
     assert info.epochs == 2 and len(info.history) == 2 and "val_loss" in info.history[0]
     assert info.train_config is not None and info.train_config["epochs"] == 2
+    assert info.machine is not None and info.machine["cpu_count"] >= 1
     assert info.data == {
         "train_samples": 4, "val_samples": 1, "train_objects": 1, "val_objects": ["object"]
     }  # fmt: skip

@@ -317,6 +317,23 @@ def _train_state(
         "numpy_rng": rng.bit_generator.state,
         "torch_rng": torch.get_rng_state(),
         "config": _jsonable(dataclasses.asdict(cfg)),
+        "machine": machine_info(),
+    }
+
+
+def machine_info() -> dict[str, Any]:
+    """The machine a checkpoint is written on (for its model card): platform, processor, cores,
+    torch threads, Python and torch versions."""
+    import os
+    import platform
+
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "python": platform.python_version(),
+        "torch": str(torch.__version__),
     }
 
 
@@ -403,6 +420,7 @@ class CheckpointInfo:
         train_config: the TrainConfig as a dict, or None.
         data: ``train_samples``, ``val_samples``, ``train_objects`` (counts) and ``val_objects``
             (the held-out object names) of the training run; None in older files.
+        machine: ``machine_info()`` of the machine that wrote the training state, or None.
     """
 
     config: dict[str, Any]
@@ -412,6 +430,7 @@ class CheckpointInfo:
     history: list[dict[str, float]]
     train_config: dict[str, Any] | None
     data: dict[str, Any] | None = None
+    machine: dict[str, Any] | None = None
 
     @property
     def force_branch(self) -> bool:
@@ -433,6 +452,7 @@ def checkpoint_info(path: str | Path) -> CheckpointInfo:
         history=[dict(r) for r in state.get("history", [])],
         train_config=state.get("config"),
         data=ckpt.get("data"),
+        machine=state.get("machine"),
     )
 
 
