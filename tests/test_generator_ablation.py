@@ -134,6 +134,10 @@ def test_training_writes_the_mean_into_every_checkpoint(tmp_path) -> None:
     for name in ("g.pt", "g.best.pt"):
         info = checkpoint_info(tmp_path / name)
         assert info.mean_contact_force_n == pytest.approx(want), name
+        assert info.epochs is not None and len(info.history) == info.epochs, name
+        assert info.machine is not None and info.data is not None, name
+    best = torch.load(tmp_path / "g.best.pt", weights_only=True)
+    assert "train_state" not in best and "optimizer" not in best["train_summary"]
     info = checkpoint_info(tmp_path / "g.pt")
     assert info.epochs == 2 and len(info.history) == 2 and "val_loss" in info.history[0]
     assert info.train_config is not None and info.train_config["epochs"] == 2
@@ -170,3 +174,25 @@ def test_cli_trains_the_no_force_recipe(tmp_path) -> None:
     assert mean == pytest.approx(mean_contact_force(train), rel=1e-6)
     header = (tmp_path / "nf.csv").read_text().splitlines()[0].split(",")
     assert "contact" in header and "force" not in header and "val_force" not in header
+
+
+def test_export_drops_the_resume_state_and_keeps_the_records(tmp_path) -> None:
+    from forcegrasp.model.generator.train import export_checkpoint
+
+    train = [_sphere_sample(i) for i in range(2)]
+    cfg = TrainConfig(epochs=2, batch_size=2)
+    res = train_generator(train, cfg, SMALL, save_path=tmp_path / "g.pt")
+    export_checkpoint(tmp_path / "g.pt", tmp_path / "ship.pt")
+    assert (tmp_path / "ship.pt").stat().st_size < 0.5 * (tmp_path / "g.pt").stat().st_size
+    a, b = checkpoint_info(tmp_path / "g.pt"), checkpoint_info(tmp_path / "ship.pt")
+    assert (b.epochs, b.history, b.mean_contact_force_n) == (
+        a.epochs,
+        a.history,
+        a.mean_contact_force_n,
+    )
+    assert b.machine == a.machine and b.train_config == a.train_config
+    model, _ = load_checkpoint(tmp_path / "ship.pt")
+    for k, v in res.model.state_dict().items():
+        assert torch.equal(v, model.state_dict()[k]), k
+    with pytest.raises(ValueError, match="no training state"):
+        train_generator(train, cfg, SMALL, save_path=tmp_path / "ship.pt", resume=True)

@@ -7,7 +7,9 @@ dict: ``state_dict``, ``config`` (GeneratorConfig as a dict), ``bins`` (ForceBin
 paper's "average predictor" value; ``data``: sample counts and the held-out object names, so an
 evaluation can find them again; both absent in older files) and, from a training run, ``train_state``
 (epoch, optimiser, random states, history) so that ``train_generator(..., resume=True)`` continues
-it. ``checkpoint_info`` reads the metadata without building the network. ``CONFIGS`` holds the
+it; the best-validation checkpoint and ``export_checkpoint``'s copy for shipping hold a
+``train_summary`` instead (the same without optimiser and random states). ``checkpoint_info``
+reads the metadata without building the network. ``CONFIGS`` holds the
 named recipes.
 """
 
@@ -275,8 +277,9 @@ def train_generator(
         if save_path is not None and val_data is not None and row["val_loss"] < best:
             best = row["val_loss"]
             save_checkpoint(
-                _best_path(save_path), model, bins, mean_contact_force_n=mean_f, data=data_info
-            )
+                _best_path(save_path), model, bins, mean_contact_force_n=mean_f, data=data_info,
+                train_summary=_summary(_train_state(epoch + 1, step, opt, history, best, rng, cfg)),
+            )  # fmt: skip
         if save_every > 0 and save_path is not None and (epoch + 1) % save_every == 0:
             now = _train_state(epoch + 1, step, opt, history, best, rng, cfg)
             save_checkpoint(
@@ -319,6 +322,33 @@ def _train_state(
         "config": _jsonable(dataclasses.asdict(cfg)),
         "machine": machine_info(),
     }
+
+
+_RESUME_ONLY = ("optimizer", "numpy_rng", "torch_rng", "step")
+
+
+def _summary(train_state: dict[str, Any]) -> dict[str, Any]:
+    """A training state without what only ``resume`` needs (optimiser moments, random states):
+    epoch, history, best validation loss, recipe, machine."""
+    return {k: v for k, v in train_state.items() if k not in _RESUME_ONLY}
+
+
+def export_checkpoint(src: str | Path, dst: str | Path) -> None:
+    """Copy checkpoint ``src`` to ``dst`` for shipping: the weights and every record about them
+    (config, bins, mean force, data, epochs, history, machine), without the optimiser and random
+    states (``dst`` cannot be resumed; it is a third of the size for Adam)."""
+    import os
+
+    ckpt: dict[str, Any] = torch.load(src, map_location="cpu", weights_only=True)
+    if ckpt.get("format") != "forcegrasp-generator/1":
+        raise ValueError(f"{src}: not a forcegrasp generator checkpoint")
+    state = ckpt.pop("train_state", None)
+    if state is not None:
+        ckpt["train_summary"] = _summary(state)
+    p = Path(dst)
+    tmp = p.with_name(f".{p.name}.tmp")
+    torch.save(ckpt, tmp)
+    os.replace(tmp, p)
 
 
 def machine_info() -> dict[str, Any]:
@@ -371,9 +401,11 @@ def save_checkpoint(
     train_state: dict[str, Any] | None = None,
     mean_contact_force_n: float | None = None,
     data: dict[str, Any] | None = None,
+    train_summary: dict[str, Any] | None = None,
 ) -> None:
     """Write the checkpoint atomically (a temporary file, then a rename): a kill while saving
-    leaves the previous checkpoint whole. ``train_state``: what ``resume`` needs.
+    leaves the previous checkpoint whole. ``train_state``: what ``resume`` needs;
+    ``train_summary``: the same without the optimiser and random states (the best checkpoint's).
     ``mean_contact_force_n``: the training mean contact force (``mean_contact_force``), newtons.
     ``data``: counts and held-out objects of the training data (``train_generator`` writes it)."""
     import os
@@ -390,6 +422,8 @@ def save_checkpoint(
         ckpt["data"] = data
     if train_state is not None:
         ckpt["train_state"] = train_state
+    elif train_summary is not None:
+        ckpt["train_summary"] = train_summary
     p = Path(path)
     tmp = p.with_name(f".{p.name}.tmp")
     torch.save(ckpt, tmp)
@@ -415,8 +449,8 @@ class CheckpointInfo:
             written before it existed).
         bins: ``ForceBins.to_dict()``.
         mean_contact_force_n: the training mean contact force, newtons; None in older files.
-        epochs: epochs trained (None without a training state).
-        history: one row per epoch (``train_generator``'s), empty without a training state.
+        epochs: epochs trained (None without a training state or summary).
+        history: one row per epoch (``train_generator``'s) up to ``epochs``, empty without one.
         train_config: the TrainConfig as a dict, or None.
         data: ``train_samples``, ``val_samples``, ``train_objects`` (counts) and ``val_objects``
             (the held-out object names) of the training run; None in older files.
@@ -442,7 +476,7 @@ def checkpoint_info(path: str | Path) -> CheckpointInfo:
     ckpt: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=True)
     if ckpt.get("format") != "forcegrasp-generator/1":
         raise ValueError(f"{path}: not a forcegrasp generator checkpoint")
-    state = ckpt.get("train_state") or {}
+    state = ckpt.get("train_state") or ckpt.get("train_summary") or {}
     mean = ckpt.get("mean_contact_force_n")
     return CheckpointInfo(
         config={"force_branch": True, **dict(ckpt["config"])},
