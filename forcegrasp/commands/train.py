@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         "shards": len(shards),
         "config": args.config,
         "csv": str(csv),
+        "mean_contact_force_n": res.mean_contact_force_n,
         "final": res.history[-1] if res.history else None,
     }
     print(json.dumps(summary, indent=2))
