@@ -10,7 +10,8 @@ refused). ``--workers N`` runs grasps in N processes.
 
 ``--method`` is a method of the one registry the pipeline serves
 (``forcegrasp.model.methods.registry``: ``physics``, ``physics-checked``, the reference grasps
-``palm-under`` and ``heuristic-wrap``, ``force-aware`` with a checkpoint), or
+``palm-under`` and ``heuristic-wrap``, ``force-aware`` and its ablation ``avg-force`` with a
+generator checkpoint, the ablation ``no-force`` with a no-force checkpoint), or
 ``package.module:function`` with the benchmark signature ``fn(obj, n, seed)``.
 """
 
