@@ -122,10 +122,13 @@ def card_text(
     limits: str | None,
 ) -> str:
     """The card as markdown (see the module docstring)."""
+    import torch
+
     from forcegrasp.model.generator.train import checkpoint_info
 
     info = checkpoint_info(ckpt)
     size = ckpt.stat().st_size
+    resumable = "train_state" in torch.load(ckpt, map_location="cpu", weights_only=True)
     sha = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     methods = "`force-aware` and `avg-force`" if info.force_branch else "`no-force`"
     lines = [
@@ -141,7 +144,13 @@ def card_text(
         + (", normal-force bin" if info.force_branch else "; trained **without the force branch**")
         + f"), served by the methods {methods}.",
         "",
-        f"- file: {size / 1e6:.2f} MB, sha256 `{sha}`",
+        f"- file: {size / 1e6:.2f} MB, sha256 `{sha}`"
+        + (
+            " (it holds the resume state, optimiser moments included: "
+            "`forcegrasp.model.generator.train.export_checkpoint` writes the copy to ship)"
+            if resumable
+            else ""
+        ),
         f"- training mean contact force (the average predictor's value): "
         f"{_fmt(info.mean_contact_force_n)} N",
         "",

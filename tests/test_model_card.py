@@ -49,6 +49,7 @@ def test_card_from_checkpoint_csv_data_and_quality(trained, tmp_path) -> None:
     assert "| records | 240 |" in text  # the data folder's count
     assert "trained on 4 samples of 1 objects" in text
     assert "Not measured" in text  # no quality JSON given
+    assert "export_checkpoint" in text  # the end-of-run file holds the resume state
     rows = [ln for ln in text.splitlines() if ln.startswith("| 1 |") or ln.startswith("| 3 |")]
     assert len(rows) == 2  # the per-epoch loss table
 
@@ -81,6 +82,9 @@ def test_quality_numbers_from_another_file_are_flagged(trained, tmp_path) -> Non
     assert model_card.main([str(trained), "--quality", str(q), "--out", str(out)]) == 0
     text = out.read_text()
     assert "measured on another file" in text
+    best = trained.with_name("force_aware.best.pt")  # weights and records, no resume state
+    assert model_card.main([str(best), "--out", str(tmp_path / "b.md")]) == 0
+    assert "export_checkpoint" not in (tmp_path / "b.md").read_text()
     assert "success 75.0 %" in text and "### Sharpness" in text
 
 
