@@ -157,13 +157,13 @@ def card_text(
         "## Training",
         "",
     ]
-    rows = info.history
+    rows = csv_rows if csv_rows else info.history  # the CSV covers every epoch of the run
     val = [r["val_loss"] for r in rows if "val_loss" in r]
     best_epoch = 1 + min(range(len(val)), key=lambda i: val[i]) if val else None
     lines += [
-        f"- epochs trained: {_fmt(info.epochs)}"
-        + (f" (of {info.train_config['epochs']} in the recipe)" if info.train_config else ""),
-        f"- best validation loss: {_fmt(min(val) if val else None)}"
+        f"- these weights: after epoch {_fmt(info.epochs)}"
+        + (f" (the recipe: {info.train_config['epochs']} epochs)" if info.train_config else ""),
+        f"- best validation loss of the run: {_fmt(min(val) if val else None)}"
         + (f" at epoch {best_epoch}" if best_epoch else ""),
     ]
     if csv_rows:
@@ -197,13 +197,15 @@ def card_text(
         vcols = [f"val_{c}" for c in cols if f"val_{c}" in rows[0]]
         lines += [
             "",
-            "Losses per epoch (training, then validation on held-out objects):",
+            "Losses per epoch (training, then validation on held-out objects"
+            + (", from the CSV):" if csv_rows else "):"),
             "",
             "| epoch | " + " | ".join(cols + vcols) + " |",
             "|---" * (1 + len(cols) + len(vcols)) + "|",
         ]
         for i, r in enumerate(rows):
-            lines.append(f"| {i + 1} | " + " | ".join(_fmt(r.get(c)) for c in cols + vcols) + " |")
+            ep = int(r.get("epoch", i + 1))  # the CSV's own epoch numbers (a resumed run appends)
+            lines.append(f"| {ep} | " + " | ".join(_fmt(r.get(c)) for c in cols + vcols) + " |")
     lines += ["", "## Data", ""]
     d = info.data
     if d:

@@ -44,7 +44,8 @@ def test_card_from_checkpoint_csv_data_and_quality(trained, tmp_path) -> None:
     assert model_card.main([str(trained), "--data", str(ROOT / "data" / "seed")]) == 0
     text = card.read_text()
     assert "## Known limits" in text and model_card.LIMITS_PLACEHOLDER in text
-    assert "epochs trained: 3 (of 3 in the recipe)" in text
+    assert "these weights: after epoch 3 (the recipe: 3 epochs)" in text
+    assert "best validation loss of the run:" in text
     assert "force_aware.csv" in text and "min over 3 epochs" in text
     assert "| records | 240 |" in text  # the data folder's count
     assert "trained on 4 samples of 1 objects" in text
