@@ -138,12 +138,12 @@ def cluster_points(
     if k == 1:
         return np.zeros(1, dtype=np.int64)
     from scipy.cluster.hierarchy import fcluster, linkage
-    from scipy.spatial.distance import squareform
+    from scipy.spatial.distance import pdist
 
-    d = np.linalg.norm(points[:, None] - points[None], axis=-1)
-    d = d + normal_weight * (1.0 - np.clip(normals @ normals.T, -1.0, 1.0))
-    np.fill_diagonal(d, 0.0)
-    z = linkage(squareform(0.5 * (d + d.T), checks=False), method="average")
+    # condensed pairwise distances (the upper triangle only: no (K, K, 3) temporary); for unit
+    # normals 1 - cosine distance is n_i . n_j
+    cos = np.clip(1.0 - pdist(normals, "cosine"), -1.0, 1.0)
+    z = linkage(pdist(points) + normal_weight * (1.0 - cos), method="average")
     raw = fcluster(z, t=threshold, criterion="distance")
     _, first, inv = np.unique(raw, return_index=True, return_inverse=True)
     order = np.argsort(np.argsort(first))

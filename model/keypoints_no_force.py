@@ -67,7 +67,10 @@ def select_keypoints_without_forces(
         raise ValueError("points, normals and contact must be finite")
     if ((p < 0) | (p >= 16)).any():
         raise ValueError("part ids must be in 0..15")
-    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    nn = np.linalg.norm(n, axis=1, keepdims=True)
+    if (nn < 1e-9).any():
+        raise ValueError("normals must be non-zero")
+    n = n / nn
 
     in_contact = c > contact_threshold
     candidates: dict[int, list[ClusterCandidate]] = {}
