@@ -58,9 +58,9 @@ def sample_maps(
 ) -> SampledMaps:
     """Draw ``n`` sets of maps on ``obj.points`` for gravity direction ``gravity`` (canonical frame)."""
     rot = rotation_to_down(unit_gravity(gravity))
-    pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)[None].repeat(n, 1, 1)
-    nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)[None].repeat(n, 1, 1)
-    out = model.sample(pts, nrm, generator=torch.Generator().manual_seed(int(seed)))
+    pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)
+    nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)
+    out = model.sample_one_object(pts, nrm, n, generator=torch.Generator().manual_seed(int(seed)))
     force = None
     if out.force_logits is not None:
         decoded = bins.decode(torch.softmax(out.force_logits, -1))

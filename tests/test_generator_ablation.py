@@ -196,3 +196,25 @@ def test_export_drops_the_resume_state_and_keeps_the_records(tmp_path) -> None:
         assert torch.equal(v, model.state_dict()[k]), k
     with pytest.raises(ValueError, match="no training state"):
         train_generator(train, cfg, SMALL, save_path=tmp_path / "ship.pt", resume=True)
+
+
+@pytest.mark.parametrize("cfg", [SMALL, NO_FORCE])
+def test_sampling_one_object_shares_the_backbone_and_matches_repeated_rows(cfg) -> None:
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(cfg).eval()
+    s = _sphere_sample(0)
+    p, n = torch.as_tensor(s.points), torch.as_tensor(s.normals)
+    calls = []
+    model.backbone.register_forward_hook(lambda m, i, o: calls.append(i[0].shape[0]))
+    one = model.sample_one_object(p, n, 3, torch.Generator().manual_seed(7))
+    rep = model.sample(
+        p[None].repeat(3, 1, 1), n[None].repeat(3, 1, 1), torch.Generator().manual_seed(7)
+    )
+    assert calls == [1, 3]  # PointNet++ ran on one copy, then on three
+    assert one.contact.shape == (3, 256)
+    torch.testing.assert_close(one.contact, rep.contact, rtol=0, atol=1e-6)
+    torch.testing.assert_close(one.part_logits, rep.part_logits, rtol=0, atol=1e-5)
+    assert (one.force_logits is None) == (rep.force_logits is None) == (not cfg.force_branch)
+    if one.force_logits is not None and rep.force_logits is not None:
+        torch.testing.assert_close(one.force_logits, rep.force_logits, rtol=0, atol=1e-5)
+    assert not torch.equal(one.contact[0], one.contact[1])  # three different draws

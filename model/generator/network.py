@@ -117,7 +117,27 @@ class ForceAwareGenerator(nn.Module):
         ``points (B, N, 3)``, ``normals (B, N, 3)``; one sample per batch row (repeat rows for more).
         """
         feats, _ = self.backbone(points, normals)
-        b, L = points.shape[0], self.config.latent_dim
+        return self._chain(feats, generator)
+
+    @torch.no_grad()
+    def sample_one_object(
+        self,
+        points: torch.Tensor,
+        normals: torch.Tensor,
+        n: int,
+        generator: torch.Generator | None = None,
+    ) -> GeneratorOutput:
+        """``n`` samples for one object: ``sample`` on ``n`` copies of ``points (N, 3)``,
+        ``normals (N, 3)`` (the same draws for the same generator state), with PointNet++ run once
+        and its features shared by the ``n`` rows. Outputs are ``(n, N, ...)``."""
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        feats, _ = self.backbone(points.reshape(1, -1, 3), normals.reshape(1, -1, 3))
+        return self._chain(feats.expand(n, -1, -1), generator)
+
+    def _chain(self, feats: torch.Tensor, generator: torch.Generator | None) -> GeneratorOutput:
+        """The stages on object features ``(B, N, D)``, each latent drawn from N(0, I)."""
+        b, L = feats.shape[0], self.config.latent_dim
 
         def z() -> torch.Tensor:
             return torch.randn(b, L, generator=generator, dtype=feats.dtype).to(feats.device)
