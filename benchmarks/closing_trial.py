@@ -1,0 +1,182 @@
+"""Trial of the closing stage (``optimize.closing.close_hand``) on training objects only.
+
+Stage ``synth``: ``synthesize`` (``physics``, n grasps per object rotation) on procedural shapes
+and training YCB objects (never the HO3D benchmark objects), each under seeded random rotations
+(gravity world -z after the rotation); the grasps' parameters are saved to ``--grasps`` (npz).
+
+Stage ``score``: for each saved grasp, optionally close the hand (``--close``, settings
+``--cfg key=value`` of ``ClosingConfig``), then measure: MuJoCo 1 s hold under -z
+(``optimize.hold_check.hold_test``), the six-direction test and the distinction
+(``evaluate.six_direction``), PyBullet displacement at 35 steps and 1 s
+(``evaluate.displacement``), the largest penetration depth (``evaluate.penetration``), the
+pad-opposition and tray checks (``evaluate.humanlike``) and the closing's seconds per grasp.
+Rows go to ``--out`` (JSON lines); one summary line is printed.
+
+Run (from the repository root, ``PYTHONPATH=$PWD``):
+    python benchmarks/closing_trial.py synth --grasps G.npz
+    python benchmarks/closing_trial.py score --grasps G.npz --out before.jsonl
+    python benchmarks/closing_trial.py score --grasps G.npz --close --out after.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import zlib
+
+import numpy as np
+
+OBJECTS = (
+    "shape:1", "shape:2", "shape:3", "shape:4",
+    "002_master_chef_can", "008_pudding_box", "065-a_cups", "054_softball",
+)  # fmt: skip
+
+
+def _load(name: str, rot: np.ndarray):
+    from forcegrasp.model.data.rebuild import load_training_object
+    from forcegrasp.model.evaluate.benchmark import gravity_in_file_frame
+
+    g = gravity_in_file_frame(rot)
+    return load_training_object(name, 0, (float(g[0]), float(g[1]), float(g[2])))
+
+
+def _cfg_overrides(base, items):
+    kw = {}
+    for item in items:
+        k, _, v = item.partition("=")
+        kw[k] = type(getattr(base, k))(eval(v))  # noqa: S307 (a local trial script)
+    return base.with_(**kw)
+
+
+def stage_synth(args) -> int:
+    from forcegrasp.model.evaluate.benchmark import object_rotations
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.optimize import SynthConfig, synthesize
+
+    layer = HandLayer.default()
+    cfg = _cfg_overrides(SynthConfig(), args.cfg)
+    rows: dict[str, list] = {
+        k: [] for k in ("object", "rot", "k", "go", "pose", "tr", "type", "sec")
+    }
+    for name in args.objects:
+        for i, r in enumerate(object_rotations(name, args.rotations, args.seed)):
+            obj = _load(name, r)
+            t0 = time.perf_counter()
+            seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
+            res = synthesize(obj, args.n, seed=seed, config=cfg, layer=layer, progress=False)
+            dt = (time.perf_counter() - t0) / len(res.grasps)
+            for k, g in enumerate(res.grasps):
+                for key, v in (("object", name), ("rot", i), ("k", k), ("go", g.global_orient),
+                               ("pose", g.hand_pose), ("tr", g.transl), ("type", g.grasp_type),
+                               ("sec", dt)):  # fmt: skip
+                    rows[key].append(v)
+            print(f"{name} rot {i}: {dt:.2f} s/grasp", file=sys.stderr, flush=True)
+    np.savez(args.grasps, **{k: np.asarray(v) for k, v in rows.items()})
+    return 0
+
+
+def stage_score(args) -> int:
+    import torch
+
+    from forcegrasp.model.evaluate.benchmark import object_rotations
+    from forcegrasp.model.evaluate.humanlike import humanlike_score
+    from forcegrasp.model.evaluate.scoring import score_grasps
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
+    from forcegrasp.model.optimize.hold_check import hold_test
+
+    layer = HandLayer.default()
+    ccfg = _cfg_overrides(ClosingConfig(), args.cfg)
+    z = np.load(args.grasps)
+    rows = []
+    keys = sorted({(str(o), int(r)) for o, r in zip(z["object"], z["rot"], strict=True)},
+                  key=lambda t: (list(z["object"]).index(t[0]), t[1]))  # fmt: skip
+    for name, ri in keys:
+        if args.only and name not in args.only:
+            continue
+        sel = np.flatnonzero((z["object"] == name) & (z["rot"] == ri))
+        rot = object_rotations(name, int(z["rot"].max()) + 1, args.seed)[ri]
+        obj = _load(name, rot)
+        params = {
+            "global_orient": torch.as_tensor(z["go"][sel]).float(),
+            "hand_pose": torch.as_tensor(z["pose"][sel]).float(),
+            "transl": torch.as_tensor(z["tr"][sel]).float(),
+        }
+        close_s = np.zeros(len(sel))
+        stops: list = [None] * len(sel)
+        if args.close:
+            ch = close_hand(params, obj, layer, ccfg)
+            params = {k: v for k, v in ch.params().items() if k != "betas"}
+            close_s = ch.seconds
+            stops = ch.stops
+        with torch.no_grad():
+            out = layer(
+                global_orient=params["global_orient"],
+                hand_pose=params["hand_pose"] - layer.pose_offset,
+                transl=params["transl"],
+            )
+        meshes = out.meshes()
+        scores = score_grasps(meshes, obj, metrics=["displacement", "six_direction"])
+        parts = [p for p in obj.convex_parts() if len(p.vertices) >= 4]
+        for j, (m, s) in enumerate(zip(meshes, scores, strict=True)):
+            hold = hold_test(m, obj.mesh, parts, np.array([0.0, 0.0, -1.0]))
+            h = humanlike_score(m, obj)
+            row = {
+                "object": name, "rot": ri, "k": int(z["k"][sel[j]]), "type": str(z["type"][sel[j]]),
+                "hold_1s": hold.held, "hold_cm": min(hold.displacement_cm, 1e3),
+                "six": s.six_direction_held, "six_all": s.six_direction, "dist": s.distinction,
+                "disp35": s.displacement_cm, "disp1s": s.displacement_1s_cm,
+                "stable35": s.stable, "stable1s": s.stable_1s,
+                "depth_mm": s.penetration_depth_mm, "contact": s.in_contact,
+                "tray": h.tray, "opp": h.pad_opposition,
+                "synth_s": float(z["sec"][sel[j]]), "close_s": float(close_s[j]),
+                "stops": None if stops[j] is None else "".join(x[0] for x in stops[j]),
+            }  # fmt: skip
+            rows.append(row)
+            print(json.dumps(row), file=sys.stderr, flush=True)
+    if args.out:
+        with open(args.out, "w") as f:
+            for r in rows:
+                f.write(json.dumps(r) + "\n")
+    print(summary(rows, "closed " + " ".join(args.cfg) if args.close else "as synthesized"))
+    return 0
+
+
+def summary(rows: list[dict], label: str) -> str:
+    def m(k: str) -> float:
+        return float(np.nanmean([float(r[k]) for r in rows]))
+
+    return (
+        f"{label}: n={len(rows)} MuJoCo-1s {100 * m('hold_1s'):.1f}% six-all {100 * m('six_all'):.1f}% "
+        f"six {m('six'):.2f}/6 dist {100 * m('dist'):.1f}% PyB35 {100 * m('stable35'):.1f}% "
+        f"PyB1s {100 * m('stable1s'):.1f}% disp35 {m('disp35'):.2f}cm "
+        f"depth {m('depth_mm'):.2f}mm (max {max(r['depth_mm'] for r in rows):.2f}) "
+        f"opp {100 * m('opp'):.0f}% tray {100 * m('tray'):.0f}% "
+        f"synth {m('synth_s'):.2f}s close {m('close_s'):.2f}s per grasp"
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("stage", choices=("synth", "score"))
+    ap.add_argument("--grasps", required=True, help="npz of the synthesized grasps")
+    ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
+    ap.add_argument("--only", nargs="+", default=None, help="score only these objects")
+    ap.add_argument("--rotations", type=int, default=3)
+    ap.add_argument("--n", type=int, default=4, help="grasps per object rotation")
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--close", action="store_true", help="close the hands before scoring")
+    ap.add_argument("--cfg", nargs="*", default=[], help="key=value overrides (SynthConfig for "
+                    "synth, ClosingConfig for score)")  # fmt: skip
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    return stage_synth(args) if args.stage == "synth" else stage_score(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,161 @@
+"""The closing stage: the hand's fingers closed in MuJoCo and the angles taken back as a pose
+(``optimize.closing``, ``labelling.closing``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+pytest.importorskip("mujoco")
+
+from forcegrasp.model.evaluate.penetration import signed_distance_m  # noqa: E402
+from forcegrasp.model.hand import HandLayer  # noqa: E402
+from forcegrasp.model.labelling.closing import (  # noqa: E402
+    HandRig,
+    build_closing_scene,
+    part_poses,
+)
+from forcegrasp.model.objects import load_object  # noqa: E402
+from forcegrasp.model.optimize.closing import (  # noqa: E402
+    ClosingConfig,
+    apply_hinges,
+    close_hand,
+    hinge_ranges,
+    joint_transforms,
+)
+from forcegrasp.model.optimize.hold_check import hold_test  # noqa: E402
+from forcegrasp.model.optimize.preshapes import hand_frame, preshape_pose  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def layer() -> HandLayer:
+    return HandLayer.default()
+
+
+def _bar_in_open_hand(layer: HandLayer, radius_m: float = 0.016, along_m: float = 0.035):
+    """A bar across the flat hand's finger bases, 0.3 mm off the nearest hand vertex (touching,
+    not squeezed). Returns (object, params, finger direction)."""
+    fr = hand_frame(layer)
+    n = fr.palm_normal.double().numpy()
+    f = fr.finger_dir.double().numpy()
+    s = np.cross(f, n)
+    t = np.eye(4)
+    t[:3, :3] = np.stack([n, f, s], 1)  # the bar's axis (z) across the palm
+    mesh = trimesh.creation.cylinder(radius=radius_m, height=0.14)
+    mesh.apply_transform(t)
+    obj = load_object(mesh, gravity=(0.0, 0.0, -1.0), name="bar")
+    pose = preshape_pose(layer, "power_wrap", scale=0.0)[None]
+    base = -(fr.palm_centre.double().numpy() + along_m * f)
+
+    def gap_mm(shift: float) -> float:
+        tr = torch.tensor(base + shift * n).float()[None]
+        v = layer(hand_pose=pose, transl=tr).vertices[0].double().numpy()
+        return float(signed_distance_m(v, obj.mesh).min() * 1000.0)
+
+    lo, hi = -0.08, 0.0  # bisection on the shift along the palm normal
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if gap_mm(mid) < 0.3 else (mid, hi)
+    params = {
+        "global_orient": torch.zeros(1, 3),
+        "hand_pose": pose.float(),
+        "transl": torch.tensor(base + lo * n).float()[None],
+    }
+    return obj, params, f
+
+
+def _mesh(layer, params):
+    from forcegrasp.model.optimize.optimizer import pose_argument
+
+    with torch.no_grad():
+        return layer(
+            global_orient=params["global_orient"],
+            hand_pose=pose_argument(layer, params["hand_pose"]),
+            transl=params["transl"],
+        ).mesh(0)
+
+
+def _parts_touching(layer, mesh, obj, within_mm: float = 0.5) -> int:
+    sd = signed_distance_m(mesh.vertices, obj.mesh) * 1000.0
+    return int(sum(sd[mesh.parts == k].min() < within_mm for k in range(16)))
+
+
+def test_closing_makes_a_touching_hand_hold_a_bar(layer):
+    obj, params, finger_dir = _bar_in_open_hand(layer)
+    before = _mesh(layer, params)
+    closed = close_hand(params, obj, layer, ClosingConfig())
+    assert closed.failed == [None]
+    after = _mesh(layer, closed.params())
+    # More parts touch, the closing scene's parts press (force > 0 at depth), no vertex past the cap.
+    assert _parts_touching(layer, before, obj) <= 2
+    assert _parts_touching(layer, after, obj) >= _parts_touching(layer, before, obj) + 3
+    assert (closed.part_force_n[0] > 0).sum() >= 3
+    depth_mm = -signed_distance_m(after.vertices, obj.mesh).min() * 1000.0
+    assert 0.5 < depth_mm < 5.0
+    # Under gravity towards the fingertips the open hand lets the bar go; the closed one holds it.
+    parts = obj.convex_parts()
+    assert not hold_test(before, obj.mesh, parts, finger_dir).held
+    assert hold_test(after, obj.mesh, parts, finger_dir).held
+
+
+def test_closing_is_deterministic_and_keeps_the_excluded_fingers(layer):
+    obj, params, _ = _bar_in_open_hand(layer)
+    cfg = ClosingConfig(fingers=("index", "middle"))
+    a = close_hand(params, obj, layer, cfg)
+    b = close_hand(params, obj, layer, cfg)
+    assert np.array_equal(a.angles, b.angles)
+    assert torch.equal(a.hand_pose, b.hand_pose)
+    # Index (joints 1-3) and middle (4-6) closed; ring, pinky and thumb held at zero.
+    assert a.angles[0, 1:7].max() > 0.2
+    assert np.abs(a.angles[0, 7:]).max() < 2e-3
+    ranges = hinge_ranges(layer, params["hand_pose"][0].double().numpy(), cfg)
+    assert (a.angles[0, 1:] <= ranges[1:, 1] + 0.02).all()
+
+
+def test_hinge_angles_round_trip_to_the_hand_layer(layer):
+    """MuJoCo's part bodies at some hinge angles = the layer's joints at the pose taken back."""
+    pose = preshape_pose(layer, "medium_wrap", scale=0.5)[None].float()
+    go = torch.tensor([[0.3, -1.1, 0.7]])
+    tr = torch.tensor([[0.02, -0.05, 0.08]])
+    be = torch.zeros(1, layer.num_betas)
+    with torch.no_grad():
+        out = layer.posed(go, pose, be, tr)
+        jpos, jrot = joint_transforms(layer, go, pose, be, tr)
+    # The rig's joint positions are the layer's joints.
+    assert torch.allclose(jpos[0], out.joints[0, :16], atol=1e-6)
+    rig = HandRig(
+        vertices=out.vertices[0].double().numpy(),
+        parts=out.parts.numpy(),
+        joint_pos=jpos[0].double().numpy(),
+        joint_rot=jrot[0].double().numpy(),
+        hinge_axis=layer.joint_frames[:, :, 0].double().numpy(),
+        hinge_range=np.tile([0.0, 1.5], (16, 1)),
+    )
+    far = trimesh.creation.box((0.02, 0.02, 0.02))
+    far.apply_translation((1.0, 0.0, 0.0))
+    scene = build_closing_scene(rig, far, [far])
+    angles = np.zeros((1, 16))
+    angles[0, 1:] = np.linspace(0.1, 0.6, 15)
+    with torch.no_grad():
+        new_pose = apply_hinges(layer, pose, angles)
+        new_pos, new_rot = joint_transforms(layer, go, new_pose, be, tr)
+        new_out = layer.posed(go, new_pose, be, tr)
+    mj = part_poses(scene, angles[0])
+    w = layer.weights.numpy()
+    checked = 0
+    for j in range(1, 16):
+        r_mj, p_mj = mj[j]
+        assert np.allclose(p_mj, new_pos[0, j].numpy(), atol=1e-5), j
+        assert np.allclose(r_mj, new_rot[0, j].numpy(), atol=1e-5), j
+        # Vertices skinned (almost) only to joint j move rigidly with its body (0.2 mm: the
+        # other joints' weights, under 1 %, blend in).
+        rigid = np.flatnonzero(w[:, j] > 0.99)
+        if len(rigid) < 5:
+            continue
+        local = (rig.vertices[rigid] - rig.joint_pos[j]) @ rig.joint_rot[j]
+        carried = local @ r_mj.T + p_mj
+        assert np.abs(carried - new_out.vertices[0, rigid].numpy()).max() < 2e-4, j
+        checked += 1
+    assert checked >= 7  # the distal parts, ring1, thumb2 (the others blend everywhere)
