@@ -46,7 +46,9 @@ def _cfg_overrides(base, items):
     kw = {}
     for item in items:
         k, _, v = item.partition("=")
-        kw[k] = type(getattr(base, k))(eval(v))  # noqa: S307 (a local trial script)
+        val = eval(v)  # noqa: S307 (a local trial script)
+        default = getattr(base, k)
+        kw[k] = val if default is None or val is None else type(default)(val)
     return base.with_(**kw)
 
 

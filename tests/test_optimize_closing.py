@@ -159,3 +159,17 @@ def test_hinge_angles_round_trip_to_the_hand_layer(layer):
         assert np.abs(carried - new_out.vertices[0, rigid].numpy()).max() < 2e-4, j
         checked += 1
     assert checked >= 7  # the distal parts, ring1, thumb2 (the others blend everywhere)
+
+
+def test_synthesize_with_closing_closes_the_candidates(layer):
+    from forcegrasp.model.optimize import SynthConfig, synthesize
+
+    obj = load_object(trimesh.creation.box((0.05, 0.06, 0.08)), name="box")
+    fast = SynthConfig(steps=30, candidates_per_grasp=2, batch_size=4)
+    plain = synthesize(obj, 1, seed=3, config=fast, layer=layer, progress=False)
+    closed = synthesize(obj, 1, seed=3, config=fast.with_(close=True), layer=layer, progress=False)
+    assert plain.timings["close_s"] == 0.0 and closed.timings["close_s"] > 0.0
+    # The same candidates, closed: the fingers flex further (never open), the pose changes.
+    p0 = np.stack([g.hand_pose for g in plain.grasps])
+    p1 = np.stack([g.hand_pose for g in closed.grasps])
+    assert not np.allclose(p0, p1) or closed.grasps[0].grasp_type != plain.grasps[0].grasp_type

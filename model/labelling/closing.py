@@ -14,6 +14,10 @@ actuator torque is bounded by ``max_torque_nm``) and holds a joint where it is o
 - or the joint stalls: its target is ``stall_lag_rad`` ahead of it (the bounded actuator cannot
   push further) or it reached its limit.
 
+A stopped joint is locked (its angle held exactly), and no joint opens below its range's lower
+end (the grasp's own pose): MuJoCo's joint limits are soft, and a part that starts deep in the
+object would otherwise be pushed back out, losing the squeeze the grasp had.
+
 The hinge angles at the end are what a caller turns back into a hand pose (the angle of hinge j
 is a rotation about the rest-frame flexion axis composed after joint j's own rotation; see
 :class:`HandRig`).
@@ -88,6 +92,9 @@ class ClosingParams:
     Attributes:
         target_depth_m: a joint stops once a part it moves is this deep in the object, metres.
         target_force_n: or once the contact normal force on such a part reaches this, newtons.
+        cap_depth_m: None: a joint stops when any part it moves reaches ``target_depth_m``. Else
+            it stops when its own part reaches ``target_depth_m`` or any part it moves reaches
+            this cap (a finger whose tip touches first may then still wrap its other phalanges).
         speed_rad_s: speed of the position targets towards the flexion limit.
         kp_nm_per_rad: position gain of each hinge actuator.
         damping_nms: joint damping (N m s / rad); armature_kgm2: rotor inertia added per hinge.
@@ -97,10 +104,14 @@ class ClosingParams:
         check_every: steps between the stop checks.
         part_mass_kg: mass of each finger part (a small sphere's inertia about its centre).
         object_free: the object is a free body (no gravity) instead of fixed in place.
+        object_damping: damping of the free object's joint (N s/m and N m s/rad).
+        settle_s: with a free object, simulated time after every joint stopped (the hand
+            locked) for the object to come to rest.
     """
 
     target_depth_m: float = 0.003
     target_force_n: float = float("inf")
+    cap_depth_m: float | None = None
     speed_rad_s: float = 2.0
     kp_nm_per_rad: float = 2.0
     damping_nms: float = 0.05
@@ -111,6 +122,8 @@ class ClosingParams:
     check_every: int = 2
     part_mass_kg: float = 0.02
     object_free: bool = False
+    object_damping: float = 20.0
+    settle_s: float = 0.2
 
 
 @dataclass
@@ -303,9 +316,9 @@ def build_closing_scene(
         fj = obj_body.add_freejoint()
         fj.name = "object_free"
         try:
-            fj.damping = np.array([1.0, 0.0, 0.0])
+            fj.damping = np.array([c.object_damping, 0.0, 0.0])
         except TypeError:
-            fj.damping = 1.0
+            fj.damping = c.object_damping
     pieces = usable_pieces(object_parts)
     if not pieces:
         raise ValueError("object has no convex piece with a volume: cannot simulate it")
@@ -399,7 +412,9 @@ def close_fingers(scene: ClosingScene, closing: ClosingParams | None = None) -> 
     joints = [j for j in range(1, NUM_JOINTS) if scene.hinge_qpos[j] >= 0]
     qa = scene.hinge_qpos
     act = scene.actuator
-    hi = {j: float(m.jnt_range[m.dof_jntid[scene.hinge_dof[j]], 1]) for j in joints}
+    dof = scene.hinge_dof
+    lo = {j: float(m.jnt_range[m.dof_jntid[dof[j]], 0]) for j in joints}
+    hi = {j: float(m.jnt_range[m.dof_jntid[dof[j]], 1]) for j in joints}
     stop = {j: "" for j in joints}
     target = {j: float(data.qpos[qa[j]]) for j in joints}
     dt = float(m.opt.timestep)
@@ -413,7 +428,11 @@ def close_fingers(scene: ClosingScene, closing: ClosingParams | None = None) -> 
                 continue
             q = float(data.qpos[qa[j]])
             sub = list(scene.subtree[j])
-            if depth[sub].max() >= c.target_depth_m:
+            if c.cap_depth_m is None:
+                deep = depth[sub].max() >= c.target_depth_m
+            else:  # its own part at the target, or a part it moves at the cap
+                deep = depth[j] >= c.target_depth_m or depth[sub].max() >= c.cap_depth_m
+            if deep:
                 stop[j] = "depth"
             elif force[sub].max() >= c.target_force_n:
                 stop[j] = "force"
@@ -432,9 +451,32 @@ def close_fingers(scene: ClosingScene, closing: ClosingParams | None = None) -> 
         t += 1
         if not np.all(np.isfinite(data.qpos)):
             raise FloatingPointError("non-finite state while closing the hand")
+        # A stopped joint is locked where it stopped, and no joint opens past the grasp's own
+        # pose: the contacts of a part already deep in the object would push it out, and
+        # MuJoCo's joint limits are soft.
+        for j in joints:
+            q = float(data.qpos[qa[j]])
+            if stop[j] or q < lo[j]:
+                data.qpos[qa[j]] = target[j] if stop[j] else lo[j]
+                data.qvel[dof[j]] = 0.0
+        mujoco.mj_forward(m, data)
         depth, force = part_contacts(scene, data)
     for j in joints:
-        stop[j] = stop[j] or "time"
+        if not stop[j]:
+            stop[j] = "time"
+            target[j] = float(data.qpos[qa[j]])
+    if scene.object_qpos_adr >= 0 and c.settle_s > 0:  # the hand locked, the object settles
+        for _ in range(int(np.ceil(c.settle_s / (dt * c.check_every)))):
+            for j in joints:
+                data.ctrl[act[j]] = target[j]
+            mujoco.mj_step(m, data, nstep=c.check_every)
+            for j in joints:
+                data.qpos[qa[j]] = target[j]
+                data.qvel[dof[j]] = 0.0
+        mujoco.mj_forward(m, data)
+        if not np.all(np.isfinite(data.qpos)):
+            raise FloatingPointError("non-finite state while the object settled")
+        depth, force = part_contacts(scene, data)
     angles = np.zeros(NUM_JOINTS)
     for j in joints:
         angles[j] = float(data.qpos[qa[j]])

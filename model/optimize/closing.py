@@ -38,21 +38,29 @@ class ClosingConfig:
         target_force_n: or once the contact normal force on such a part reaches this (newtons;
             inf: depth only. The light finger bodies of the closing scene press deeper per newton
             than the static hand of a hold test, so depth is the reliable stop).
+        cap_depth_m: None: a joint stops when any part it moves is at the target depth; else
+            when its own part is, or any part it moves is at this cap (the fingers wrap on).
         max_close_rad: no hinge closes more than this past the grasp's own flexion.
         speed_rad_s, max_torque_nm, stall_lag_rad, max_time_s: see
             ``labelling.closing.ClosingParams``.
-        object_free: the object may move while the fingers close (it is fixed by default).
+        object_free: the object may move while the fingers close (it is fixed by default); the
+            hand is then carried into the object's final frame.
+        object_damping, settle_s: the free object's damping and its settling time after the
+            fingers stopped (see ``labelling.closing.ClosingParams``).
         fingers: which fingers close (the others keep their pose).
     """
 
     target_depth_m: float = 0.003
     target_force_n: float = float("inf")
+    cap_depth_m: float | None = None
     max_close_rad: float = 1.2
     speed_rad_s: float = 2.0
     max_torque_nm: tuple[float, float, float] = (0.6, 0.4, 0.25)
     stall_lag_rad: float = 0.15
     max_time_s: float = 1.5
     object_free: bool = False
+    object_damping: float = 20.0
+    settle_s: float = 0.2
     fingers: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
 
     def with_(self, **kw: object) -> ClosingConfig:
@@ -64,11 +72,14 @@ class ClosingConfig:
         return ClosingParams(
             target_depth_m=self.target_depth_m,
             target_force_n=self.target_force_n,
+            cap_depth_m=self.cap_depth_m,
             speed_rad_s=self.speed_rad_s,
             max_torque_nm=self.max_torque_nm,
             stall_lag_rad=self.stall_lag_rad,
             max_time_s=self.max_time_s,
             object_free=self.object_free,
+            object_damping=self.object_damping,
+            settle_s=self.settle_s,
         )
 
 

@@ -131,6 +131,13 @@ class SynthConfig:
         hold_check_s: simulated seconds of the hold test.
         hold_check_max_depth_mm: a tested candidate deeper than this (exact depth) ranks after
             the ones within it (the distinction test's limit, 5 mm).
+        close: after the optimisation, close every candidate's fingers in MuJoCo
+            (``optimize.closing.close_hand``) before the ranking. Off: measured on 96 grasps of
+            training objects it lowered the MuJoCo 1 s hold rate (21.9 % -> 17.7 %,
+            ``benchmarks/results/closing_trial``).
+        close_depth_m: the closing's target depth (``ClosingConfig.target_depth_m``).
+        close_cap_depth_m: the closing's cap (``ClosingConfig.cap_depth_m``; None: the target
+            stops the whole finger beyond a part).
     """
 
     candidates_per_grasp: int = 4
@@ -171,6 +178,9 @@ class SynthConfig:
     hold_check_max: int = 8
     hold_check_s: float = 1.0
     hold_check_max_depth_mm: float = 5.0
+    close: bool = False
+    close_depth_m: float = 0.003
+    close_cap_depth_m: float | None = None
 
     def with_(self, **kw: object) -> SynthConfig:
         return replace(self, **kw)  # type: ignore[arg-type]

@@ -15,6 +15,8 @@ For one object (canonical frame, gravity ``g``):
    energy without the palm (a penalty when the palm alone carries the load), a thumb-opposition term,
    a pull towards the grasp type's pre-shape, self-penetration; finger poses are projected onto the
    hand's anatomical limits every step.
+   Optionally (``SynthConfig.close``, off by default) every candidate's fingers are then closed in
+   MuJoCo until a part reaches a target depth or the joint stalls (:mod:`.closing`).
 3. Ranking. Each candidate is scored by its final force-closure energy with and without the palm,
    its deepest penetration and its number of contact parts; the best ``n`` are returned with their
    maps (contact and part from the final hand-object distances, force from the QP's part forces spread
@@ -494,6 +496,19 @@ def synthesize(
             optimise_candidates(obj, layer, chunk, g_unit, cfg, obj_pts, obj_nrm, on_step=on_step)
         )
     params = {k: torch.cat([p[k] for p in params_all]) for k in params_all[0]}
+    t_close = 0.0
+    if cfg.close:
+        t_close = time.perf_counter()
+        from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
+
+        closed = close_hand(
+            params,
+            obj,
+            layer,
+            ClosingConfig(target_depth_m=cfg.close_depth_m, cap_depth_m=cfg.close_cap_depth_m),
+        )
+        params = {k: closed.params()[k] for k in ("global_orient", "transl", "hand_pose")}
+        t_close = time.perf_counter() - t_close
     t1 = time.perf_counter()
     out, recs = evaluate_candidates(obj, layer, params, g_unit, cfg)
     if report is not None:
@@ -544,7 +559,8 @@ def synthesize(
         grasps=grasps,
         candidates=m,
         timings={
-            "optimise_s": t1 - t0,
+            "optimise_s": t1 - t0 - t_close,
+            "close_s": t_close,
             "rank_s": t2 - t1 - t_check,
             "check_s": t_check,
             "total_s": t2 - t0,
