@@ -12,6 +12,11 @@ Stage ``score``: for each saved grasp, optionally close the hand (``--close``, s
 pad-opposition and tray checks (``evaluate.humanlike``) and the closing's seconds per grasp.
 Rows go to ``--out`` (JSON lines); one summary line is printed.
 
+Stage ``balance``: for the grasps of a ``score`` run (``--rows``, its JSON lines, and the same
+``--close`` settings), the contact forces on the object of the hold scene (without gravity) before any step
+(``labelling.closing.initial_balance``): held and fallen grasps compared, and how well the
+imbalance (|net force| / total normal force) ranks them (AUC).
+
 Run (from the repository root, ``PYTHONPATH=$PWD``):
     python benchmarks/closing_trial.py synth --grasps G.npz
     python benchmarks/closing_trial.py score --grasps G.npz --out before.jsonl
@@ -50,6 +55,13 @@ def _cfg_overrides(base, items):
         default = getattr(base, k)
         kw[k] = val if default is None or val is None else type(default)(val)
     return base.with_(**kw)
+
+
+def stage_summary(args) -> int:
+    """Print the summary line of saved rows (``--rows``)."""
+    rows = [json.loads(line) for line in open(args.rows)]
+    print(summary(rows, args.rows))
+    return 0
 
 
 def stage_synth(args) -> int:
@@ -146,7 +158,83 @@ def stage_score(args) -> int:
     return 0
 
 
+def _auc(score: np.ndarray, label: np.ndarray) -> float:
+    pos, neg = score[label], score[~label]
+    if not len(pos) or not len(neg):
+        return float("nan")
+    return float(((pos[:, None] > neg[None]) + 0.5 * (pos[:, None] == neg[None])).mean())
+
+
+def stage_balance(args) -> int:
+    import torch
+
+    from forcegrasp.model.evaluate.benchmark import object_rotations
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.labelling.closing import initial_balance
+    from forcegrasp.model.labelling.scene import build_scene, hold_test_params
+    from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
+
+    layer = HandLayer.default()
+    ccfg = _cfg_overrides(ClosingConfig(), args.cfg)
+    z = np.load(args.grasps)
+    rows = [json.loads(line) for line in open(args.rows)]
+    stats = []
+    for row in rows:
+        i = int(np.flatnonzero((z["object"] == row["object"]) & (z["rot"] == row["rot"]) &
+                               (z["k"] == row["k"]))[0])  # fmt: skip
+        rot = object_rotations(row["object"], int(z["rot"].max()) + 1, args.seed)[row["rot"]]
+        obj = _load(row["object"], rot)
+        params = {
+            "global_orient": torch.as_tensor(z["go"][i : i + 1]).float(),
+            "hand_pose": torch.as_tensor(z["pose"][i : i + 1]).float(),
+            "transl": torch.as_tensor(z["tr"][i : i + 1]).float(),
+        }
+        if args.close:
+            ch = close_hand(params, obj, layer, ccfg)
+            params = {k: v for k, v in ch.params().items() if k != "betas"}
+        with torch.no_grad():
+            mesh = layer(
+                global_orient=params["global_orient"],
+                hand_pose=params["hand_pose"] - layer.pose_offset,
+                transl=params["transl"],
+            ).mesh(0)
+        parts = [p for p in obj.convex_parts() if len(p.vertices) >= 4]
+        # Zero gravity: the squeeze alone (with gravity the forces also carry the weight).
+        sc = build_scene(
+            mesh, obj.mesh, parts, (0.0, 0.0, 0.0), hold_test_params(), allow_weak_gravity=True
+        )
+        b = initial_balance(sc)
+        stats.append((row["hold_1s"], b.imbalance, b.total_normal_n, b.parts))
+    a = np.asarray(stats, dtype=np.float64)
+    # Per object rotation: the synthesizer's first grasp against the least imbalanced one.
+    groups: dict[tuple[str, int], list[int]] = {}
+    for j, row in enumerate(rows):
+        groups.setdefault((row["object"], row["rot"]), []).append(j)
+    first = [min(g, key=lambda j: rows[j]["k"]) for g in groups.values()]
+    least = [min(g, key=lambda j: (a[j, 1], rows[j]["k"])) for g in groups.values()]
+    print(
+        f"per object rotation ({len(groups)}): the synthesizer's first grasp holds 1 s in "
+        f"{100 * a[first, 0].mean():.1f} %, the least imbalanced of its grasps in "
+        f"{100 * a[least, 0].mean():.1f} %, the best of them (an oracle) in "
+        f"{100 * np.mean([a[g, 0].max() for g in groups.values()]):.1f} %"
+    )
+    held = a[:, 0] > 0.5
+    for name, sel in (("held", held), ("fell", ~held)):
+        s = a[sel]
+        print(
+            f"{name}: n={len(s)} imbalance median {np.median(s[:, 1]):.3f}, total normal force "
+            f"median {np.median(s[:, 2]):.0f} N, parts in contact median {np.median(s[:, 3]):.0f}"
+        )
+    print(
+        f"AUC for the MuJoCo 1 s hold: -imbalance {_auc(-a[:, 1], held):.3f}, total normal "
+        f"force {_auc(a[:, 2], held):.3f}, parts in contact {_auc(a[:, 3], held):.3f}"
+    )
+    return 0
+
+
 def summary(rows: list[dict], label: str) -> str:
+    first = [r for r in rows if r["k"] == 0]
+
     def m(k: str) -> float:
         return float(np.nanmean([float(r[k]) for r in rows]))
 
@@ -156,13 +244,16 @@ def summary(rows: list[dict], label: str) -> str:
         f"PyB1s {100 * m('stable1s'):.1f}% disp35 {m('disp35'):.2f}cm "
         f"depth {m('depth_mm'):.2f}mm (max {max(r['depth_mm'] for r in rows):.2f}) "
         f"opp {100 * m('opp'):.0f}% tray {100 * m('tray'):.0f}% "
-        f"synth {m('synth_s'):.2f}s close {m('close_s'):.2f}s per grasp"
+        f"synth {m('synth_s'):.2f}s close {m('close_s'):.2f}s per grasp; first grasp per rotation "
+        f"(n={len(first)}): MuJoCo-1s {100 * np.mean([r['hold_1s'] for r in first]):.1f}% "
+        f"six-all {100 * np.mean([r['six_all'] for r in first]):.1f}% "
+        f"PyB1s {100 * np.mean([r['stable1s'] for r in first]):.1f}%"
     )
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("stage", choices=("synth", "score"))
+    ap.add_argument("stage", choices=("synth", "score", "balance", "summary"))
     ap.add_argument("--grasps", required=True, help="npz of the synthesized grasps")
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
     ap.add_argument("--only", nargs="+", default=None, help="score only these objects")
@@ -173,11 +264,18 @@ def main() -> int:
     ap.add_argument("--cfg", nargs="*", default=[], help="key=value overrides (SynthConfig for "
                     "synth, ClosingConfig for score)")  # fmt: skip
     ap.add_argument("--out", default=None)
+    ap.add_argument("--rows", default=None, help="balance: the JSON lines of a score run")
     args = ap.parse_args()
     import torch
 
     torch.set_num_threads(1)
-    return stage_synth(args) if args.stage == "synth" else stage_score(args)
+    stages = {
+        "synth": stage_synth,
+        "score": stage_score,
+        "balance": stage_balance,
+        "summary": stage_summary,
+    }
+    return stages[args.stage](args)
 
 
 if __name__ == "__main__":

@@ -173,3 +173,33 @@ def test_synthesize_with_closing_closes_the_candidates(layer):
     p0 = np.stack([g.hand_pose for g in plain.grasps])
     p1 = np.stack([g.hand_pose for g in closed.grasps])
     assert not np.allclose(p0, p1) or closed.grasps[0].grasp_type != plain.grasps[0].grasp_type
+
+
+def test_initial_balance_tells_a_balanced_squeeze_from_a_one_sided_push():
+    from forcegrasp.model.hand.types import HandMesh
+    from forcegrasp.model.labelling.closing import initial_balance
+    from forcegrasp.model.labelling.scene import build_scene, hold_test_params
+
+    box = trimesh.creation.box((0.06, 0.06, 0.06))
+
+    def plates(sides):  # 1 cm plates pressed 2 mm into the box's +-x faces, parts 1 and 2
+        verts, parts = [], []
+        for k, sgn in enumerate(sides):
+            plate = trimesh.creation.box((0.01, 0.03, 0.03))
+            plate.apply_translation((sgn * (0.03 + 0.005 - 0.002), 0.0, 0.0))
+            verts.append(plate.vertices)
+            parts.append(np.full(len(plate.vertices), k + 1))
+        empty = np.zeros((0, 3), dtype=np.int64)
+        return HandMesh(
+            np.concatenate(verts), empty, empty, np.concatenate(parts), np.zeros((21, 3))
+        )
+
+    def balance(hand):
+        sc = build_scene(hand, box, [box], (0, 0, 0), hold_test_params(), allow_weak_gravity=True)
+        return initial_balance(sc)
+
+    both, one = balance(plates((1, -1))), balance(plates((1,)))
+    assert both.parts == 2 and one.parts == 1
+    assert both.total_normal_n > 1.0 and one.total_normal_n > 1.0
+    assert both.imbalance < 0.05 < 0.9 < one.imbalance
+    assert one.net_force_n[0] < 0  # the plate on +x pushes the box towards -x

@@ -496,6 +496,55 @@ def close_fingers(scene: ClosingScene, closing: ClosingParams | None = None) -> 
     )
 
 
+@dataclass(frozen=True)
+class Balance:
+    """The contact forces on the object of a hold scene at its first state (before any step).
+
+    Attributes:
+        net_force_n: (3,) sum of the contact forces on the object, newtons (world frame).
+        total_normal_n: sum of the contacts' normal forces, newtons.
+        parts: hand parts in contact.
+    """
+
+    net_force_n: np.ndarray
+    total_normal_n: float
+    parts: int
+
+    @property
+    def imbalance(self) -> float:
+        """|net force| / total normal force (0: the squeeze cancels; 1: it all pushes one way,
+        or nothing touches)."""
+        if self.total_normal_n <= 1e-9:
+            return 1.0
+        return float(np.linalg.norm(self.net_force_n) / self.total_normal_n)
+
+
+def initial_balance(scene: Any) -> Balance:
+    """:class:`Balance` of a ``labelling.scene.Scene`` (the static hand, the object free) at its
+    initial state: how far the hand's squeeze pushes the object one way. The constraint forces
+    answer the scene's gravity too (friction carrying the weight): build the scene with zero
+    gravity (``allow_weak_gravity=True``) to see the squeeze alone."""
+    mujoco = _mujoco()
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_forward(scene.model, data)
+    net = np.zeros(3)
+    total = 0.0
+    parts: set[int] = set()
+    f6 = np.zeros(6)
+    objects = set(scene.object_geoms)
+    for i in range(data.ncon):
+        con = data.contact[i]
+        mujoco.mj_contactForce(scene.model, data, i, f6)
+        # The force in the contact frame (rows: normal, tangents) acts on geom2, minus on geom1.
+        fw = con.frame.reshape(3, 3).T @ f6[:3]
+        net += fw if int(con.geom2) in objects else -fw
+        total += abs(float(f6[0]))
+        k = scene.geom_part.get(int(con.geom1), scene.geom_part.get(int(con.geom2)))
+        if k is not None:
+            parts.add(k)
+    return Balance(net_force_n=net, total_normal_n=total, parts=len(parts))
+
+
 def part_poses(scene: ClosingScene, angles: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """World (rotation (3, 3), position (3,)) of every hand part's body at hinge ``angles`` (16,)
     (the palm at the identity): for checking a pose taken back from the scene."""
@@ -515,12 +564,14 @@ def part_poses(scene: ClosingScene, angles: np.ndarray) -> dict[int, tuple[np.nd
 
 
 __all__ = [
+    "Balance",
     "ClosingParams",
     "ClosingResult",
     "ClosingScene",
     "HandRig",
     "build_closing_scene",
     "close_fingers",
+    "initial_balance",
     "part_contacts",
     "part_poses",
 ]

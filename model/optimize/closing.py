@@ -41,13 +41,17 @@ class ClosingConfig:
         cap_depth_m: None: a joint stops when any part it moves is at the target depth; else
             when its own part is, or any part it moves is at this cap (the fingers wrap on).
         max_close_rad: no hinge closes more than this past the grasp's own flexion.
-        speed_rad_s, max_torque_nm, stall_lag_rad, max_time_s: see
-            ``labelling.closing.ClosingParams``.
+        speed_rad_s, max_torque_nm, stall_lag_rad, max_time_s, armature_kgm2: see
+            ``labelling.closing.ClosingParams``. The armature sets how heavy a finger is at its
+            contacts (0.002 kg m^2 is about 1 kg at 4 cm, the object's mass: a contact force
+            then means about what it means in the hold test, where the hand is static).
         object_free: the object may move while the fingers close (it is fixed by default); the
             hand is then carried into the object's final frame.
         object_damping, settle_s: the free object's damping and its settling time after the
             fingers stopped (see ``labelling.closing.ClosingParams``).
-        fingers: which fingers close (the others keep their pose).
+        fingers: which fingers close (the others keep their pose). The thumb is left out by
+            default: its flexion hinges sweep it across the palm, away from the opposition the
+            grasp had (measured: pad opposition 73 % -> 44 % of 96 grasps when it closed too).
     """
 
     target_depth_m: float = 0.003
@@ -58,10 +62,11 @@ class ClosingConfig:
     max_torque_nm: tuple[float, float, float] = (0.6, 0.4, 0.25)
     stall_lag_rad: float = 0.15
     max_time_s: float = 1.5
+    armature_kgm2: float = 1e-4
     object_free: bool = False
     object_damping: float = 20.0
     settle_s: float = 0.2
-    fingers: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
+    fingers: tuple[str, ...] = ("index", "middle", "ring", "pinky")
 
     def with_(self, **kw: object) -> ClosingConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
@@ -77,6 +82,7 @@ class ClosingConfig:
             max_torque_nm=self.max_torque_nm,
             stall_lag_rad=self.stall_lag_rad,
             max_time_s=self.max_time_s,
+            armature_kgm2=self.armature_kgm2,
             object_free=self.object_free,
             object_damping=self.object_damping,
             settle_s=self.settle_s,

@@ -133,11 +133,12 @@ class SynthConfig:
             the ones within it (the distinction test's limit, 5 mm).
         close: after the optimisation, close every candidate's fingers in MuJoCo
             (``optimize.closing.close_hand``) before the ranking. Off: measured on 96 grasps of
-            training objects it lowered the MuJoCo 1 s hold rate (21.9 % -> 17.7 %,
-            ``benchmarks/results/closing_trial``).
+            training objects it took the MuJoCo 1 s hold from 21.9 % to 20.8 % and the PyBullet
+            1 s stable rate from 25.0 % to 29.2 % (``benchmarks/results/closing_trial``).
         close_depth_m: the closing's target depth (``ClosingConfig.target_depth_m``).
         close_cap_depth_m: the closing's cap (``ClosingConfig.cap_depth_m``; None: the target
             stops the whole finger beyond a part).
+        close_fingers: the fingers that close (``ClosingConfig.fingers``).
     """
 
     candidates_per_grasp: int = 4
@@ -181,6 +182,7 @@ class SynthConfig:
     close: bool = False
     close_depth_m: float = 0.003
     close_cap_depth_m: float | None = None
+    close_fingers: tuple[str, ...] = ("index", "middle", "ring", "pinky")
 
     def with_(self, **kw: object) -> SynthConfig:
         return replace(self, **kw)  # type: ignore[arg-type]

@@ -505,7 +505,11 @@ def synthesize(
             params,
             obj,
             layer,
-            ClosingConfig(target_depth_m=cfg.close_depth_m, cap_depth_m=cfg.close_cap_depth_m),
+            ClosingConfig(
+                target_depth_m=cfg.close_depth_m,
+                cap_depth_m=cfg.close_cap_depth_m,
+                fingers=cfg.close_fingers,
+            ),
         )
         params = {k: closed.params()[k] for k in ("global_orient", "transl", "hand_pose")}
         t_close = time.perf_counter() - t_close
