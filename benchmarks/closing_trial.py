@@ -225,6 +225,11 @@ def stage_balance(args) -> int:
             f"{name}: n={len(s)} imbalance median {np.median(s[:, 1]):.3f}, total normal force "
             f"median {np.median(s[:, 2]):.0f} N, parts in contact median {np.median(s[:, 3]):.0f}"
         )
+    for t in (0.05, 0.1, 0.2, 0.3):
+        print(
+            f"imbalance > {t}: {100 * np.mean(a[held, 1] > t):.0f} % of the held grasps, "
+            f"{100 * np.mean(a[~held, 1] > t):.0f} % of the fallen ones"
+        )
     print(
         f"AUC for the MuJoCo 1 s hold: -imbalance {_auc(-a[:, 1], held):.3f}, total normal "
         f"force {_auc(a[:, 2], held):.3f}, parts in contact {_auc(a[:, 3], held):.3f}"

@@ -203,3 +203,28 @@ def test_initial_balance_tells_a_balanced_squeeze_from_a_one_sided_push():
     assert both.total_normal_n > 1.0 and one.total_normal_n > 1.0
     assert both.imbalance < 0.05 < 0.9 < one.imbalance
     assert one.net_force_n[0] < 0  # the plate on +x pushes the box towards -x
+
+
+def test_object_inverse_undoes_the_objects_pose():
+    from scipy.spatial.transform import Rotation
+
+    from forcegrasp.model.optimize.closing import _object_inverse
+
+    r = Rotation.from_rotvec([0.3, -0.8, 0.5])
+    pos = np.array([0.01, -0.02, 0.005])
+    x, y, z, w = r.as_quat()  # scipy: scalar last; MuJoCo's qpos: scalar first
+    inv = _object_inverse(pos, np.array([w, x, y, z]))
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = r.as_matrix(), pos
+    assert np.allclose(inv @ pose, np.eye(4), atol=1e-12)
+
+
+def test_a_free_object_carries_the_hand_into_its_final_frame(layer):
+    obj, params, _ = _bar_in_open_hand(layer)
+    fixed = close_hand(params, obj, layer, ClosingConfig())
+    free = close_hand(params, obj, layer, ClosingConfig(object_free=True, object_damping=1000.0))
+    assert fixed.failed == free.failed == [None]
+    assert torch.equal(fixed.transl, params["transl"])  # a fixed object: the hand stays put
+    # Pushed by the fingers, the bar moved: the hand's rigid pose in the bar's frame changed.
+    moved_mm = float((free.transl - params["transl"]).norm()) * 1000.0
+    assert 0.05 < moved_mm < 20.0
