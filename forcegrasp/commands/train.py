@@ -28,6 +28,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lr", type=float, default=None)
     p.add_argument("--n-points", type=int, default=None, help="points per object (default: all)")
     p.add_argument("--force-loss", choices=("l1", "ce"), default=None)
+    p.add_argument(
+        "--free-bits", type=float, default=None,
+        help="KL nats per latent dimension left unpenalised (0: plain KL)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--val-fraction", type=float, default=0.1, help="share of samples held out, by object"
@@ -71,8 +75,13 @@ def run(args: argparse.Namespace) -> int:
         }.items()
         if v is not None
     }
-    if args.force_loss:
-        changes["weights"] = dataclasses.replace(base.weights, force_loss=args.force_loss)
+    weight_changes = {
+        k: v
+        for k, v in {"force_loss": args.force_loss, "free_bits": args.free_bits}.items()
+        if v is not None
+    }
+    if weight_changes:
+        changes["weights"] = dataclasses.replace(base.weights, **weight_changes)
     cfg = dataclasses.replace(base, **changes)  # type: ignore[arg-type]
 
     def log(msg: str) -> None:

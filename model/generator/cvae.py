@@ -65,6 +65,11 @@ def reparameterise(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
     return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
 
 
+def kl_per_dim(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
+    """KL(q || N(0, I)) per sample and latent dimension, ``(B, L)`` nats."""
+    return -0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp())
+
+
 def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
     """KL(q || N(0, I)) per sample, ``(B,)``."""
-    return -0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp()).sum(-1)
+    return kl_per_dim(mu, logvar).sum(-1)

@@ -41,6 +41,26 @@ class LossWeights:
     kl_end: float = 0.05
     contact_boost: float = 5.0  # the "5" of the (1 + 5 c) weighting
     force_loss: str = "l1"  # "l1" (paper: L1 on the bin vectors) or "ce" (cross-entropy on bins)
+    # Free bits: nats of KL per latent dimension that cost nothing (0: the plain KL). The loss then
+    # reads sum_d max(free_bits, KL_d) for each sample, so the encoder may carry up to this much
+    # information per dimension at no cost. Against posterior collapse: see ``kl_term``.
+    free_bits: float = 0.0
+
+
+def kl_term(out: GeneratorOutput, w: LossWeights) -> torch.Tensor:
+    """The KL the loss pays, ``(B,)`` nats: ``out.kl``, or with ``w.free_bits > 0`` the sum over
+    latent dimensions of ``max(free_bits, KL_d)``.
+
+    Why: the reconstruction terms are means over points (about 0.25 for the contact map), while
+    the KL is a sum over 32-48 latent dimensions, so at the KL weight of 0.05 the first recipe's
+    runs gave the latents up within two epochs (summed KL 0.10 on training batches at epoch 2, and
+    0.002 on validation without the force branch): the decoder then draws the same mean map for
+    every latent, which is blurred by construction. The floor keeps the first nats free; the
+    reported ``kl`` term stays the true KL.
+    """
+    if w.free_bits <= 0.0 or out.kl_dims is None:
+        return out.kl
+    return out.kl_dims.clamp(min=w.free_bits).sum(-1)
 
 
 def kl_weight(step: int, steps_per_epoch: int, w: LossWeights) -> float:
@@ -73,13 +93,13 @@ def generator_loss(
     rec = l_c + w.part * l_part
     terms = {"contact": float(l_c.detach().mean()), "part": float(l_part.detach().mean())}
     if out.force_logits is None:  # no force branch: no force term, no stability term
-        total = sample_weight * (w.rec * rec + kl_w * out.kl)
+        total = sample_weight * (w.rec * rec + kl_w * kl_term(out, w))
     else:
         l_f, l_stab = _force_terms(
             out.force_logits, out.contact, bins, points, normals, force, cw, w
         )
         rec = rec + l_f
-        total = sample_weight * (w.rec * rec + kl_w * out.kl + w.stability * l_stab)
+        total = sample_weight * (w.rec * rec + kl_w * kl_term(out, w) + w.stability * l_stab)
         terms["force"] = float(l_f.detach().mean())
         terms["stability"] = float(l_stab.detach().mean())
     terms["kl"] = float(out.kl.detach().mean())

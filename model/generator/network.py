@@ -20,7 +20,7 @@ from torch import nn
 
 from forcegrasp.model.hand.constants import NUM_PARTS
 
-from .cvae import StageCVAE, kl_divergence, reparameterise
+from .cvae import StageCVAE, kl_per_dim, reparameterise
 from .pointnet2 import Grouping, PointNet2, PointNet2Config
 
 
@@ -44,12 +44,15 @@ class GeneratorOutput:
         force_logits: (B, N, S) normal-force bin logits; None from a generator without the force
             branch (``GeneratorConfig.force_branch=False``).
         kl: (B,) summed KL of the stages (zero at inference).
+        kl_dims: (B, K * L) the KL of every latent dimension of the K stages, nats (training
+            passes only; what the free-bits form of the loss reads).
     """
 
     contact: torch.Tensor
     part_logits: torch.Tensor
     force_logits: torch.Tensor | None
     kl: torch.Tensor
+    kl_dims: torch.Tensor | None = None
 
     @property
     def has_force(self) -> bool:
@@ -99,14 +102,17 @@ class ForceAwareGenerator(nn.Module):
         c_logit = self.contact_vae.decode(feats, None, reparameterise(mu1, lv1))
         mu2, lv2 = self.part_vae.encode(feats, c_in, p_in)
         p_logit = self.part_vae.decode(feats, c_in, reparameterise(mu2, lv2))
-        kl = kl_divergence(mu1, lv1) + kl_divergence(mu2, lv2)
+        dims = [kl_per_dim(mu1, lv1), kl_per_dim(mu2, lv2)]
         f_logit = None
         if self.force_vae is not None:
             cond3 = torch.cat([c_in, p_in], -1)
             mu3, lv3 = self.force_vae.encode(feats, cond3, force_onehot)
             f_logit = self.force_vae.decode(feats, cond3, reparameterise(mu3, lv3))
-            kl = kl + kl_divergence(mu3, lv3)
-        return GeneratorOutput(torch.sigmoid(c_logit[..., 0]), p_logit, f_logit, kl)
+            dims.append(kl_per_dim(mu3, lv3))
+        kl_dims = torch.cat(dims, -1)
+        return GeneratorOutput(
+            torch.sigmoid(c_logit[..., 0]), p_logit, f_logit, kl_dims.sum(-1), kl_dims
+        )
 
     @torch.no_grad()
     def sample(

@@ -52,11 +52,14 @@ class TrainConfig:
 # Named recipes: (training settings, network). "paper": the authors' configuration (PROTOCOL.md).
 # "cpu": for a 2-core machine: 1024 points, narrower layers and fewer centres, cross-entropy force
 # loss (the trial runs' choice: it learned the bins where L1 on bin vectors barely moved, see
-# tests/test_generator.py). Its time to the best validation loss is not measured yet.
+# tests/test_generator.py); batch 8 (the paper's) for twice the steps per epoch in a short run, and
+# 0.25 free bits per latent dimension against the posterior collapse that the first runs on
+# data/v2 showed within two epochs (``losses.kl_term``).
 # "cpu-no-force": the "cpu" recipe without the force branch (the paper's ablation 1, ``no-force``).
 _CPU_TRAIN = TrainConfig(
-    epochs=40, batch_size=16, lr=1e-3, n_points=1024, weights=LossWeights(force_loss="ce")
-)
+    epochs=40, batch_size=8, lr=1e-3, n_points=1024,
+    weights=LossWeights(force_loss="ce", free_bits=0.25),
+)  # fmt: skip
 _CPU_NET = GeneratorConfig(
     hidden=64, pointnet=PointNet2Config(sa1=(256, 0.2, 32), sa2=(64, 0.4, 32))
 )
