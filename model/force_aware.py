@@ -23,6 +23,7 @@ import torch
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
 from forcegrasp.model.gravity import gravity_from_direction
+from forcegrasp.model.methods.base import GenerationFailed
 from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 from forcegrasp.model.objects.types import GraspObject
 
@@ -73,7 +74,7 @@ def sample_maps(
     )
 
 
-class NoContactPredicted(RuntimeError):
+class NoContactPredicted(GenerationFailed):
     """The generator's maps for a grasp have no contact point, so no keypoint can be chosen."""
 
 

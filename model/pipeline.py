@@ -30,6 +30,7 @@ from forcegrasp.model.hand.batch import forward_stacked
 from forcegrasp.model.hand.types import HandOutput
 from forcegrasp.model.methods.base import (
     CanonicalGrasps,
+    GenerationFailed,
     GraspMethod,
     MethodUnavailable,
     Progress,
@@ -48,6 +49,7 @@ from forcegrasp.model.objects.types import GraspObject
 
 __all__ = [
     "CanonicalGrasps",
+    "GenerationFailed",
     "GenerationResult",
     "GraspMethod",
     "GraspResult",

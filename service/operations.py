@@ -180,6 +180,8 @@ def _pipeline_call(fn: Callable[[], Any]) -> Any:
         raise ApiError(422, "unknown_method", str(e)) from e
     except pipeline.MethodUnavailable as e:
         raise ApiError(503, "method_unavailable", str(e)) from e
+    except pipeline.GenerationFailed as e:
+        raise ApiError(422, "generation_failed", str(e)) from e
 
 
 def generate_response(obj: Any, res: Any) -> api.GenerateResponse:

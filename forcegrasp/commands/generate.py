@@ -147,6 +147,9 @@ def run(args: argparse.Namespace) -> int:
             f"forcegrasp generate: method {params.method!r}: {e} (known: {names})", file=sys.stderr
         )
         return 1
+    except pipeline.GenerationFailed as e:
+        print(f"forcegrasp generate: method {params.method!r} made no grasp: {e}", file=sys.stderr)
+        return 1
     body = operations.generate_response(obj, res)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "grasps.json").write_text(json.dumps(body.model_dump(mode="json"), indent=1))

@@ -13,10 +13,18 @@ from __future__ import annotations
 
 from forcegrasp.model.methods.base import (
     CanonicalGrasps,
+    GenerationFailed,
     GraspMethod,
     MethodUnavailable,
     Progress,
     hand_layer,
 )
 
-__all__ = ["CanonicalGrasps", "GraspMethod", "MethodUnavailable", "Progress", "hand_layer"]
+__all__ = [
+    "CanonicalGrasps",
+    "GenerationFailed",
+    "GraspMethod",
+    "MethodUnavailable",
+    "Progress",
+    "hand_layer",
+]

@@ -58,6 +58,11 @@ class MethodUnavailable(RuntimeError):
     """A method's code or models are missing; ``str()`` says why."""
 
 
+class GenerationFailed(RuntimeError):
+    """A loaded method could make no grasp for this object (for example the generator predicted no
+    contact); ``str()`` says why. The input was valid: another method or seed may succeed."""
+
+
 _LAYER: Any = None
 
 
