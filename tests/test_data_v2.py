@@ -236,3 +236,20 @@ def test_reader_takes_v1_and_v2_shards_and_splits_by_object(tmp_path: Path) -> N
     assert val and train and not {s.object for s in train} & {s.object for s in val}
     assert len(train) + len(val) == len(samples)
     assert split_by_object(samples, 0.3, seed=0) == (train, val)
+
+
+def test_summary_reads_a_folder_being_written_without_touching_it(tmp_path: Path) -> None:
+    """``--summary`` on a folder whose build is mid-way through appending a line: the line is left
+    as it is (the build finishes it), and only complete lines are counted."""
+    folder = DatasetFolder(tmp_path / "set")
+    folder.path.mkdir()
+    done = {"id": "shape:0~0/r0.0/s0", "ok": True, "records": [{}, {}], "meta": {}}
+    partial = json.dumps({"id": "shape:1~0/r0.0/s0", "ok": True, "records": [{}]})[:25]
+    folder.staging_path.write_text(json.dumps(done) + "\n" + partial, encoding="utf-8")
+    before = folder.staging_path.read_bytes()
+    summary = folder.summary()
+    assert summary["staged_records"] == 2 and summary["records"] == 0
+    assert folder.staging_path.read_bytes() == before
+    # the build's own read still repairs the file (it owns it)
+    assert folder.staged_records() == 2
+    assert folder.staging_path.read_bytes() == (json.dumps(done) + "\n").encode()

@@ -54,16 +54,23 @@ class DatasetFolder:
     def shard_units(self) -> set[str]:
         return {u for s in self.shards() for u in read_units(s)}
 
-    def staged(self) -> list[dict[str, Any]]:
-        """The complete lines of the staging file (a partial last line, left by a kill, is cut off)."""
+    def staged(self, repair: bool = True) -> list[dict[str, Any]]:
+        """The complete lines of the staging file. ``repair``: cut off a partial last line (left by
+        a kill; only the build that owns the folder may do this). ``repair=False`` only reads, and
+        skips such a line: safe while another process is appending to the file."""
         p = self.staging_path
         if not p.exists():
             return []
-        from forcegrasp.model.labelling.batch import done_ids
+        if repair:
+            from forcegrasp.model.labelling.batch import done_ids
 
-        done_ids(p)  # truncates a trailing partial line
+            done_ids(p)  # truncates a trailing partial line
+        text = p.read_text(encoding="utf-8")
+        lines = text.splitlines()
+        if not repair and text and not text.endswith("\n"):
+            lines = lines[:-1]  # being written right now
         out = []
-        for line in p.read_text(encoding="utf-8").splitlines():
+        for line in lines:
             try:
                 d = json.loads(line)
             except ValueError:
@@ -99,8 +106,8 @@ class DatasetFolder:
         with open(self.path / UNITS_LOG, "a", encoding="utf-8") as fh:
             fh.write(json.dumps(line, separators=(",", ":")) + "\n")
 
-    def staged_records(self) -> int:
-        return sum(len(d.get("records", [])) for d in self.staged() if d.get("ok"))
+    def staged_records(self, repair: bool = True) -> int:
+        return sum(len(d.get("records", [])) for d in self.staged(repair) if d.get("ok"))
 
     def pack(self) -> PackResult:
         """Staged records -> new shard(s); then the staging file keeps only unresolved failures."""
@@ -155,7 +162,8 @@ class DatasetFolder:
             yield from load_shard(s)
 
     def summary(self) -> dict[str, Any]:
-        """Counts of the packed records: total, per object, objects, rotations, units, bytes."""
+        """Counts of the packed records: total, per object, objects, rotations, units, bytes.
+        Read only: safe on a folder that a build is writing."""
         per_object: dict[str, int] = {}
         rotations: set[tuple[str, int, int]] = set()
         units: set[str] = set()
@@ -182,7 +190,7 @@ class DatasetFolder:
             "shards": len(self.shards()),
             "bytes": size,
             "bytes_per_record": round(size / n, 1) if n else None,
-            "staged_records": self.staged_records(),
+            "staged_records": self.staged_records(repair=False),
             "per_object": dict(sorted(per_object.items())),
         }
 
