@@ -59,26 +59,10 @@ def default_card_path(ckpt: Path) -> Path:
 
 
 def data_summary(folder: Path) -> dict[str, Any]:
-    """``forcegrasp dataset --summary`` of ``folder`` without touching its staging file (the
-    summary's staged count would trim a partial last line of a build that is still writing)."""
+    """``forcegrasp dataset --summary`` of ``folder`` (read only, so safe while a build writes)."""
     from forcegrasp.model.data.folder import DatasetFolder
 
-    class _ReadOnly(DatasetFolder):
-        def staged_records(self) -> int:
-            p = self.staging_path
-            if not p.exists():
-                return 0
-            n = 0
-            for line in p.read_text(encoding="utf-8").splitlines():
-                try:
-                    d = json.loads(line)
-                except ValueError:
-                    continue
-                if isinstance(d, dict) and d.get("ok"):
-                    n += len(d.get("records", []))
-            return n
-
-    s = _ReadOnly(folder).summary()
+    s = DatasetFolder(folder).summary()  # read only: safe on a folder being built
     s.pop("per_object", None)
     return s
 
