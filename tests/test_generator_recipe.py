@@ -82,6 +82,10 @@ def test_cpu_recipe_is_smaller_and_learns_on_a_fixed_batch() -> None:
     samples = [_sphere_sample(i) for i in range(4)]
     cfg = dataclasses.replace(cpu_train, epochs=25, batch_size=4, n_points=128, lr=3e-3)
     hist = train_generator(samples, cfg, SMALL).history
-    # measured: loss 6.61 -> 5.45, part 2.75 -> 1.39 (seeded, so the same every run)
-    assert hist[-1]["loss"] < 0.9 * hist[0]["loss"], (hist[0], hist[-1])
+    # measured: loss 6.61 -> 6.02, part 2.75 -> 1.39, force 4.61 -> 4.10 (seeded, so the same
+    # every run). The recipe's free bits add a constant floor to the loss (48 latent dimensions x
+    # 0.25 nats at the full KL weight of 0.05: 0.6, about half of it in the ramped first epoch),
+    # so the learning shows in the reconstruction terms; without free bits the loss went to 5.45.
+    assert hist[-1]["loss"] < hist[0]["loss"] - 0.4, (hist[0], hist[-1])
     assert hist[-1]["part"] < 0.7 * hist[0]["part"], (hist[0], hist[-1])
+    assert hist[-1]["force"] < 0.95 * hist[0]["force"], (hist[0], hist[-1])
