@@ -63,10 +63,7 @@ def keypoints_without_forces(obj: GraspObject, maps: SampledMaps) -> list[Any]:
     for i in range(maps.contact.shape[0]):
         kp = select_keypoints_without_forces(obj.points, obj.normals, maps.contact[i], maps.part[i])
         if len(kp.parts) == 0:
-            raise NoContactPredicted(
-                f"grasp {i}: the generator predicted no contact (largest likelihood "
-                f"{float(maps.contact[i].max()):.3f}); is the checkpoint trained?"
-            )
+            raise NoContactPredicted.for_grasp(i, maps.contact[i])
         kps.append(kp)
     return kps
 

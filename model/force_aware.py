@@ -77,6 +77,14 @@ def sample_maps(
 class NoContactPredicted(GenerationFailed):
     """The generator's maps for a grasp have no contact point, so no keypoint can be chosen."""
 
+    @classmethod
+    def for_grasp(cls, index: int, contact: np.ndarray) -> NoContactPredicted:
+        """The error for grasp ``index`` whose contact map ``contact (N,)`` gave no keypoint."""
+        return cls(
+            f"grasp {index}: the generator predicted no contact (largest likelihood "
+            f"{float(contact.max()):.3f}); is the checkpoint trained?"
+        )
+
 
 def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.ndarray) -> list[Any]:
     """One keypoint selection per grasp of ``maps``; ``gravity_mps2 (3,)`` the acceleration, m/s^2,
@@ -99,10 +107,7 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
             gravity_mps2=gravity_mps2,
         )
         if len(kp.parts) == 0:
-            raise NoContactPredicted(
-                f"grasp {i}: the generator predicted no contact (largest likelihood "
-                f"{float(maps.contact[i].max()):.3f}); is the checkpoint trained?"
-            )
+            raise NoContactPredicted.for_grasp(i, maps.contact[i])
         kps.append(kp)
     return kps
 
