@@ -41,10 +41,10 @@ from forcegrasp.model.labelling.scene import (
     _mujoco,
     _set_contact,
     _set_multiccd,
+    add_object_pieces,
     hand_part_hulls,
     hold_test_params,
     object_mass_properties,
-    usable_pieces,
 )
 
 # Collision bits: hand geoms collide with the object only, never with each other.
@@ -319,25 +319,10 @@ def build_closing_scene(
             fj.damping = np.array([c.object_damping, 0.0, 0.0])
         except TypeError:
             fj.damping = c.object_damping
-    pieces = usable_pieces(object_parts)
-    if not pieces:
-        raise ValueError("object has no convex piece with a volume: cannot simulate it")
-    object_names = []
-    for i, hull in enumerate(pieces):
-        name = f"object_piece_{i:03d}"
-        spec.add_mesh(
-            name=name,
-            uservert=np.asarray(hull.vertices, dtype=np.float64).ravel(),
-            userface=np.asarray(hull.faces, dtype=np.int32).ravel(),
-        )
-        g = obj_body.add_geom()
-        g.name = name
-        g.type = mujoco.mjtGeom.mjGEOM_MESH
-        g.meshname = name
-        g.mass = 0.0
+    object_names = add_object_pieces(spec, obj_body, object_parts, p)
+    for name in object_names:
+        g = spec.geom(name)
         g.contype, g.conaffinity = _OBJECT_TYPE, _HAND_TYPE
-        _set_contact(g, p, 0.0)
-        object_names.append(name)
 
     try:
         model = spec.compile()

@@ -181,6 +181,33 @@ def _set_contact(geom, p: PhysicsParams, margin_m: float) -> None:
     geom.margin = margin_m
 
 
+def add_object_pieces(spec: Any, body: Any, object_parts: list[trimesh.Trimesh], p: PhysicsParams):
+    """Add the object's usable convex pieces (``usable_pieces``) to ``body`` of ``spec`` as mesh
+    geoms ``object_piece_NNN`` with the contact settings of ``p`` and no margin, and massless (the
+    body's explicit inertial carries the mass). Returns their names; raises ``ValueError`` when no
+    piece has a volume."""
+    mujoco = _mujoco()
+    pieces = usable_pieces(object_parts)
+    if not pieces:
+        raise ValueError("object has no convex piece with a volume: cannot simulate it")
+    names: list[str] = []
+    for i, hull in enumerate(pieces):
+        name = f"object_piece_{i:03d}"
+        spec.add_mesh(
+            name=name,
+            uservert=np.asarray(hull.vertices, dtype=np.float64).ravel(),
+            userface=np.asarray(hull.faces, dtype=np.int32).ravel(),
+        )
+        geom = body.add_geom()
+        geom.name = name
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = name
+        geom.mass = 0.0
+        _set_contact(geom, p, 0.0)
+        names.append(name)
+    return names
+
+
 def usable_pieces(
     parts: list[trimesh.Trimesh], min_volume_m3: float = 1e-12
 ) -> list[trimesh.Trimesh]:
@@ -288,25 +315,9 @@ def build_scene(
         joint.damping = np.array([p.joint_damping, 0.0, 0.0])
     except TypeError:
         joint.damping = p.joint_damping
-    object_names: list[str] = []
-    pieces = usable_pieces(object_parts)
-    if not pieces:
-        raise ValueError("object has no convex piece with a volume: cannot simulate it")
-    for i, hull in enumerate(pieces):
-        name = f"object_piece_{i:03d}"
-        spec.add_mesh(
-            name=name,
-            uservert=np.asarray(hull.vertices, dtype=np.float64).ravel(),
-            userface=np.asarray(hull.faces, dtype=np.int32).ravel(),
-        )
-        geom = body.add_geom()
-        geom.name = name
-        geom.type = mujoco.mjtGeom.mjGEOM_MESH
-        geom.meshname = name
-        geom.mass = 0.0  # the body's explicit inertial carries the 1 kg
-        geom.rgba = np.array([0.3, 0.5, 0.9, 1.0])
-        _set_contact(geom, p, 0.0)
-        object_names.append(name)
+    object_names = add_object_pieces(spec, body, object_parts, p)
+    for name in object_names:
+        spec.geom(name).rgba = np.array([0.3, 0.5, 0.9, 1.0])
 
     try:
         model = spec.compile()
