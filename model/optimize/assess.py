@@ -16,6 +16,7 @@ from forcegrasp.model.objects.types import GraspObject
 from forcegrasp.model.optimize import losses as L
 from forcegrasp.model.optimize.config import SynthConfig
 from forcegrasp.model.optimize.force_closure import ForceClosureResult, force_closure_qp
+from forcegrasp.model.optimize.grip import enclosure, squeeze_balance
 
 
 def soft_part_contacts(
@@ -152,6 +153,11 @@ def assess_hands(
         verts = out.vertices.float()
         per_part, _ = L.part_distances(obj_pts, verts, out.parts)
         cp, cn, _, dmin = soft_part_contacts(per_part, obj_pts, obj_nrm)
+        sdf_v = obj.sdf(verts)
+        g_t = torch.as_tensor(g_unit, dtype=torch.float32)
+        balance = squeeze_balance(obj, verts, sdf_v, g_t)
+        encl = enclosure(obj, verts, sdf_v)
+        encl_g = enclosure(obj, verts, sdf_v, g_t)
     recs = []
     for b in range(out.batch_size):
         d = dmin[b].numpy().astype(np.float64)
@@ -181,6 +187,8 @@ def assess_hands(
             + (100.0 if n_parts < 2 else 0.0)
             + (0.0 if opposed else cfg.rank_opposition_penalty)
             + (cfg.rank_tray_penalty if tray else 0.0)
+            + cfg.rank_enclosure * max(0.0, cfg.enclosure_margin - float(encl[b]))
+            + cfg.rank_gravity_enclosure * max(0.0, cfg.enclosure_margin - float(encl_g[b]))
         )
         recs.append(
             {
@@ -193,6 +201,9 @@ def assess_hands(
                     "qp_force_n": float(total_f),
                     "pad_opposition": float(opposed),
                     "tray": float(tray),
+                    "balance": float(balance[b]),
+                    "enclosure": float(encl[b]),
+                    "gravity_enclosure": float(encl_g[b]),
                     "score": float(score),
                 },
                 "part_force": part_force,

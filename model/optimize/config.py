@@ -106,6 +106,16 @@ class SynthConfig:
         w_oppose: weight of the pad-opposition term (the thumb pad's contact and the best
             opposing finger pad's contact on opposite sides, along the surface normals).
         w_cap: weight of the depth cap.
+        w_cover: weight of the escape-cover pull (``grip.escape_cover_term``) during the squeeze:
+            for each escape direction of the enclosure, the hand vertex near the surface that
+            would close it is pulled into the object.
+        rank_enclosure, rank_gravity_enclosure: added to the ranking score times how far the
+            final hand's enclosure (``grip.enclosure``: over all escape directions; over those
+            within 60 degrees of gravity) falls short of ``enclosure_margin``.
+            Measured on 96 grasps of training objects (``benchmarks/results/enclosure_trial``),
+            the pull (4) and both ranking terms (20) took the MuJoCo 1 s hold from 21.9 % to
+            28.1 %, the six-direction rate from 8.3 % to 9.4 % and PyBullet's 1 s stable rate
+            from 25.0 % to 34.4 %; a pull of 1 or 10 was worse than 4.
         rank_opposition_penalty: added to the ranking score of a candidate whose thumb pad does not
             oppose a finger pad (contact normals more than 90 degrees apart).
         rank_tray_penalty: added to the ranking score of a tray pose (palm centroid below the
@@ -157,6 +167,10 @@ class SynthConfig:
     squeeze_start: float = 0.5
     w_oppose: float = 1.0
     w_cap: float = 100.0
+    w_cover: float = 4.0
+    rank_enclosure: float = 20.0
+    rank_gravity_enclosure: float = 20.0
+    enclosure_margin: float = 0.2
     rank_opposition_penalty: float = 10.0
     rank_tray_penalty: float = 3.0
     w_attract: float = 1.0
@@ -204,6 +218,9 @@ def v1_config() -> SynthConfig:
         approach_shares=(("below", 0.6), ("side_below", 0.4)),
         size_rule=False,
         squeeze_depth_m=0.0,
+        w_cover=0.0,
+        rank_enclosure=0.0,
+        rank_gravity_enclosure=0.0,
         w_oppose=0.0,
         rank_opposition_penalty=0.0,
         rank_tray_penalty=0.0,

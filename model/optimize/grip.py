@@ -10,6 +10,22 @@
 - Squeeze: the squeezing parts are pulled to a depth ``d`` inside the surface (the per-part least
   signed distance towards ``-d``), and their vertices are not penalised down to ``d``; the whole
   hand is penalised past a hard cap.
+- Balance: a static hand holds an object only through the forces of its penetration, roughly the
+  depth at each penetrating vertex along the object's inward normal. When these do not cancel
+  (apart from carrying the weight) the squeeze shoots the object out in the first milliseconds of
+  a hold test. The balance is ``|sum_v d_v n_v - w g| / (sum_v d_v + eps)``: the net of the
+  depth-weighted outward normals, less the weight's share ``w`` (metres of summed depth) along the
+  gravity direction ``g``, over the summed depth (0 for a squeeze that cancels, 1 for one that all
+  pushes one way).
+- Enclosure: an object in a static hand is held by its penetration; it escapes along any direction
+  ``d`` in which no penetrating contact pushes back, that is where ``n_v . d <= 0`` for every
+  penetrating hand vertex ``v`` (``n_v`` the object's outward normal there). The enclosure is
+  ``min_d max_v n_v . d`` over directions ``d`` on the sphere: positive when the penetration's
+  normals span every direction (the squeeze cages the object), -1 with no penetration. Measured on
+  96 grasps of training objects, it separated the grasps that held 1 s in MuJoCo from those that
+  fell with AUC 0.88 (0.90 for PyBullet's 1 s test, 0.97 for all six gravity directions); the
+  same minimum over the directions within 60 degrees of gravity (``gravity_enclosure``), 0.92 for
+  MuJoCo's 1 s hold.
 
 Normals are the object SDF's gradient (``obj.sdf``, a trilinear grid) by central differences.
 """
@@ -107,6 +123,113 @@ def opposition_term(
     return torch.relu(margin - best), best.detach()
 
 
+def squeeze_balance(
+    obj,
+    vertices: torch.Tensor,
+    sdf: torch.Tensor,
+    g_unit: torch.Tensor,
+    weight_depth_m: float = 0.002,
+    eps_m: float = 1e-4,
+) -> torch.Tensor:
+    """The balance of the squeeze (module docstring), (B,), differentiable in the depths.
+
+    Args:
+        vertices: (B, V, 3) hand vertices, metres; sdf: (B, V) their signed distances (the object's
+            SDF, negative inside).
+        g_unit: (3,) gravity direction (unit).
+        weight_depth_m: the summed vertex depth that carries the object's weight (a fitted scale:
+            0.002 m separated held from fallen grasps best on training objects, AUC 0.79 for the
+            MuJoCo 1 s hold and 0.85 for PyBullet's).
+        eps_m: added to the summed depth, so that a hand that does not penetrate reads about
+            ``weight_depth_m / eps_m`` (unbalanced: nothing carries the weight).
+
+    The normals are the SDF's (no gradient); the gradient moves the depths.
+    """
+    depth = torch.relu(-sdf)
+    nrm = sdf_normals(obj, vertices)
+    net = (depth[..., None] * nrm).sum(1) - weight_depth_m * g_unit.to(depth.dtype)
+    return net.norm(dim=-1) / (depth.sum(1) + eps_m)
+
+
+def sphere_directions(k: int = 256) -> torch.Tensor:
+    """(k, 3) unit directions spread evenly over the sphere (a Fibonacci lattice, deterministic)."""
+    i = torch.arange(k, dtype=torch.float64) + 0.5
+    z = 1.0 - 2.0 * i / k
+    r = torch.sqrt((1.0 - z * z).clamp(min=0.0))
+    phi = i * torch.pi * (3.0 - 5.0**0.5)
+    return torch.stack([r * torch.cos(phi), r * torch.sin(phi), z], dim=1).float()
+
+
+def enclosure(
+    obj,
+    vertices: torch.Tensor,
+    sdf: torch.Tensor,
+    g_unit: torch.Tensor | None = None,
+    within_deg: float = 60.0,
+    directions: int = 256,
+) -> torch.Tensor:
+    """The enclosure of each hand's penetration (module docstring), (B,) in [-1, 1], no gradient.
+
+    Args:
+        vertices: (B, V, 3) metres; sdf: (B, V) their signed distances (negative inside).
+        g_unit: (3,) gravity direction; when given, only the escape directions within
+            ``within_deg`` of it count (the gravity enclosure).
+        directions: directions sampled on the sphere.
+    """
+    d = sphere_directions(directions)
+    if g_unit is not None:
+        g = g_unit.to(d.dtype) / g_unit.norm().clamp(min=1e-12)
+        d = d[d @ g >= float(torch.cos(torch.deg2rad(torch.tensor(within_deg))))]
+    out = torch.full((vertices.shape[0],), -1.0)
+    with torch.no_grad():
+        for b in range(vertices.shape[0]):
+            inside = sdf[b] < 0.0
+            if not bool(inside.any()):
+                continue
+            n = sdf_normals(obj, vertices[b][inside].float())
+            out[b] = (n @ d.T).max(dim=0).values.min()
+    return out
+
+
+def escape_cover_term(
+    obj,
+    vertices: torch.Tensor,
+    sdf: torch.Tensor,
+    reach_m: float = 0.001,
+    margin: float = 0.2,
+    near_m: float = 0.01,
+    directions: int = 64,
+) -> torch.Tensor:
+    """A pull that closes the escape directions of the enclosure (module docstring), (B,).
+
+    For each direction ``d`` on the sphere that no penetrating vertex covers (``max n_v . d`` below
+    ``margin``), the hand vertex within ``near_m`` of the surface whose normal covers it
+    (``n . d >= margin``) and that is deepest is pulled into the object: ``relu(sdf + reach_m)``,
+    averaged over the sphere's directions (the pull is constant until the vertex penetrates and
+    the direction is covered, so ``reach_m`` sets only the term's value). Normals and the choice
+    of vertex carry no gradient; the depths do.
+
+    Args:
+        vertices: (B, V, 3) metres; sdf: (B, V) signed distances (negative inside).
+    """
+    d = sphere_directions(directions)
+    bsz = vertices.shape[0]
+    with torch.no_grad():
+        s = sdf.detach()
+        n = sdf_normals(obj, vertices)  # (B, V, 3)
+        cos = n @ d.T  # (B, V, K)
+        pen = (s < 0.0)[..., None]
+        cover = torch.where(pen, cos, torch.full_like(cos, -2.0)).max(dim=1).values  # (B, K)
+        open_dir = cover < margin
+        cand = (cos >= margin) & (s < near_m)[..., None]  # (B, V, K)
+        key = torch.where(cand, s[..., None].expand_as(cos), torch.full_like(cos, 1e3))
+        best = key.argmin(dim=1)  # (B, K): the deepest covering vertex
+        use = open_dir & cand.any(dim=1)
+    picked = torch.gather(sdf, 1, best)  # (B, K), differentiable
+    pull = torch.relu(picked + reach_m) * use
+    return pull.sum(1) / float(directions) * 100.0 if bsz else pull.sum(1)
+
+
 def squeeze_parts(types: list[str]) -> torch.Tensor:
     """(B, 16) 1.0 for the parts that squeeze: the thumb pad, the pre-shape's finger pads, and the
     palm where the pre-shape puts it in contact."""
@@ -148,10 +271,14 @@ __all__ = [
     "FINGER_PADS",
     "THUMB_PAD",
     "allowed_depth",
+    "enclosure",
+    "escape_cover_term",
     "inside_hand_penetration_allowed",
     "opposition_masks",
     "opposition_term",
     "part_deepest",
     "sdf_normals",
+    "sphere_directions",
+    "squeeze_balance",
     "squeeze_parts",
 ]
