@@ -98,3 +98,17 @@ def test_squeeze_balance_of_opposed_and_one_sided_squeezes(cube) -> None:
     b_one = float(G.squeeze_balance(cube, one, cube.sdf(one), down, weight_depth_m=0.0)[0])
     assert b_pinch < 0.05
     assert b_one > 0.9
+
+
+def test_synthesize_ranks_by_enclosure_when_asked(cube) -> None:
+    from forcegrasp.model.optimize import synthesize
+    from forcegrasp.model.optimize.config import enclosure_config
+
+    cfg = enclosure_config().with_(steps=30, candidates_per_grasp=1, rank_enclosure=1e6)
+    res = synthesize(cube, 4, seed=0, config=cfg, progress=False)
+    enc = [g.energies["enclosure"] for g in res]
+    assert all(-1.0 <= e <= 1.0 for e in enc)
+    assert all(-1.0 <= g.energies["gravity_enclosure"] <= 1.0 for g in res)
+    short = [max(0.0, cfg.enclosure_margin - e) for e in enc]
+    assert short == sorted(short)  # the enclosure dominates the score, best first
+    assert "balance" in res[0].energies

@@ -112,10 +112,13 @@ class SynthConfig:
         rank_enclosure, rank_gravity_enclosure: added to the ranking score times how far the
             final hand's enclosure (``grip.enclosure``: over all escape directions; over those
             within 60 degrees of gravity) falls short of ``enclosure_margin``.
-            Measured on 96 grasps of training objects (``benchmarks/results/enclosure_trial``),
-            the pull (4) and both ranking terms (20) took the MuJoCo 1 s hold from 21.9 % to
-            28.1 %, the six-direction rate from 8.3 % to 9.4 % and PyBullet's 1 s stable rate
-            from 25.0 % to 34.4 %; a pull of 1 or 10 was worse than 4.
+            All three are off by default. On 96 grasps of training objects
+            (``benchmarks/results/enclosure_trial``), the pull (4) and both ranking terms (20,
+            ``enclosure_config()``) took the MuJoCo 1 s hold from 21.9 % to 28.1 %, the
+            six-direction rate from 8.3 % to 9.4 % and PyBullet's 1 s stable rate from 25.0 %
+            to 34.4 % (a pull of 1 or 10 was worse than 4). On HO3D (200 grasps,
+            ``benchmarks/results/ho3d_physics-enclosure_r20``) they did not help: stable at 1 s
+            25.5 % -> 21.5 %, distinction 5.5 % -> 4.0 %, stable at 35 steps 49.5 % -> 50.0 %.
         rank_opposition_penalty: added to the ranking score of a candidate whose thumb pad does not
             oppose a finger pad (contact normals more than 90 degrees apart).
         rank_tray_penalty: added to the ranking score of a tray pose (palm centroid below the
@@ -167,9 +170,9 @@ class SynthConfig:
     squeeze_start: float = 0.5
     w_oppose: float = 1.0
     w_cap: float = 100.0
-    w_cover: float = 4.0
-    rank_enclosure: float = 20.0
-    rank_gravity_enclosure: float = 20.0
+    w_cover: float = 0.0
+    rank_enclosure: float = 0.0
+    rank_gravity_enclosure: float = 0.0
     enclosure_margin: float = 0.2
     rank_opposition_penalty: float = 10.0
     rank_tray_penalty: float = 3.0
@@ -206,6 +209,12 @@ def checked_config() -> SynthConfig:
     """The configuration of the ``physics-checked`` method: more candidates, re-ranked by the
     MuJoCo hold test (1 s under the request's gravity, then the six axis directions)."""
     return SynthConfig(candidates_per_grasp=6, hold_check=True, hold_check_six=True)
+
+
+def enclosure_config() -> SynthConfig:
+    """The default synthesizer with the enclosure terms on: the escape-cover pull (4) and both
+    enclosures in the ranking (20); variant H of ``benchmarks/results/enclosure_trial``."""
+    return SynthConfig(w_cover=4.0, rank_enclosure=20.0, rank_gravity_enclosure=20.0)
 
 
 def v1_config() -> SynthConfig:
