@@ -82,10 +82,13 @@ def test_cpu_recipe_is_smaller_and_learns_on_a_fixed_batch() -> None:
     samples = [_sphere_sample(i) for i in range(4)]
     cfg = dataclasses.replace(cpu_train, epochs=25, batch_size=4, n_points=128, lr=3e-3)
     hist = train_generator(samples, cfg, SMALL).history
-    # measured: loss 6.61 -> 6.02, part 2.75 -> 1.39, force 4.61 -> 4.10 (seeded, so the same
-    # every run). The recipe's free bits add a constant floor to the loss (48 latent dimensions x
-    # 0.25 nats at the full KL weight of 0.05: 0.6, about half of it in the ramped first epoch),
-    # so the learning shows in the reconstruction terms; without free bits the loss went to 5.45.
+    # measured: loss 6.61 -> 4.47, contact 0.622 -> 0.558, part 2.75 -> 1.40, force 4.61 -> 2.56
+    # (seeded, so the same every run). The recipe's free bits add a constant floor to the loss
+    # (48 latent dimensions x 0.25 nats at the full KL weight of 0.05: 0.6, about half of it in
+    # the ramped first epoch), so the learning shows in the reconstruction terms. At the paper's
+    # stability weight 2 (the recipe before issue 11's check) the contact term did not move
+    # (0.622 -> 0.623) and the force term less (-> 4.10): the stability gradient dominated.
     assert hist[-1]["loss"] < hist[0]["loss"] - 0.4, (hist[0], hist[-1])
+    assert hist[-1]["contact"] < 0.95 * hist[0]["contact"], (hist[0], hist[-1])
     assert hist[-1]["part"] < 0.7 * hist[0]["part"], (hist[0], hist[-1])
-    assert hist[-1]["force"] < 0.95 * hist[0]["force"], (hist[0], hist[-1])
+    assert hist[-1]["force"] < 0.8 * hist[0]["force"], (hist[0], hist[-1])

@@ -32,6 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--free-bits", type=float, default=None,
         help="KL nats per latent dimension left unpenalised (0: plain KL)",
     )  # fmt: skip
+    p.add_argument(
+        "--stability-weight", type=float, default=None,
+        help="weight of the stability loss (paper: 2; the cpu recipes: 0.02)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--val-fraction", type=float, default=0.1, help="share of samples held out, by object"
@@ -77,7 +81,11 @@ def run(args: argparse.Namespace) -> int:
     }
     weight_changes = {
         k: v
-        for k, v in {"force_loss": args.force_loss, "free_bits": args.free_bits}.items()
+        for k, v in {
+            "force_loss": args.force_loss,
+            "free_bits": args.free_bits,
+            "stability": args.stability_weight,
+        }.items()
         if v is not None
     }
     if weight_changes:

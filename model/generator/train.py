@@ -54,11 +54,18 @@ class TrainConfig:
 # loss (the trial runs' choice: it learned the bins where L1 on bin vectors barely moved, see
 # tests/test_generator.py); batch 8 (the paper's) for twice the steps per epoch in a short run, and
 # 0.25 free bits per latent dimension against the posterior collapse that the first runs on
-# data/v2 showed within two epochs (``losses.kl_term``).
+# data/v2 showed within two epochs (``losses.kl_term``). Stability weight 0.02, not the paper's 2:
+# in our units (newtons, 1 kg, per-point forces) the stability gradient on the contact map was
+# 10-34 times the contact loss's on the steps where it is active; at weight 2 the network did not
+# fit even 16 training samples (contact L1 0.35, the constant map's level; 0.20 at 0.02), and after
+# 3 epochs on data/v2 its forces on the label contacts summed to about 35 times the labels' (per
+# point error 1.44 N; the average predictor 0.076 N). At 0.02 the term is nearly inert (it sits at
+# its ceiling, log(1 + g)), so it no longer makes the forces hold the object: a known limit. See
+# benchmarks/results/generator_recipe_s3/report.md.
 # "cpu-no-force": the "cpu" recipe without the force branch (the paper's ablation 1, ``no-force``).
 _CPU_TRAIN = TrainConfig(
     epochs=40, batch_size=8, lr=1e-3, n_points=1024,
-    weights=LossWeights(force_loss="ce", free_bits=0.25),
+    weights=LossWeights(force_loss="ce", free_bits=0.25, stability=0.02),
 )  # fmt: skip
 _CPU_NET = GeneratorConfig(
     hidden=64, pointnet=PointNet2Config(sa1=(256, 0.2, 32), sa2=(64, 0.4, 32))
