@@ -13,7 +13,8 @@ of the per-object mean map (the best a model that ignores the latent does, rough
 
 Diagnostics (not recipes): ``--detach-force-features`` (the force stage reads the object features
 without sending gradient to PointNet++), ``--input-scale`` (points multiplied before PointNet++),
-``--logvar-init`` (initial log-variance of every encoder), ``--grad-clip`` (total gradient norm).
+``--logvar-init`` (initial log-variance of every encoder), ``--grad-clip`` (total gradient norm),
+``--contact-target-scale`` (the contact map multiplied where the contact encoder reads it).
 Issue 11's findings: ``benchmarks/results/generator_recipe_s3/report.md``.
 """
 
@@ -61,6 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--input-scale", type=float, default=1.0)
     ap.add_argument("--logvar-init", type=float, default=None)
     ap.add_argument("--grad-clip", type=float, default=0.0)
+    ap.add_argument("--contact-target-scale", type=float, default=1.0)
     a = ap.parse_args(argv)
 
     import torch
@@ -93,6 +95,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         enc, dec = fv.encode, fv.decode
         fv.encode = lambda f, c, t: enc(f.detach(), c, t)  # type: ignore[method-assign]
         fv.decode = lambda f, c, z: dec(f.detach(), c, z)  # type: ignore[method-assign]
+    if a.contact_target_scale != 1.0:
+        cv, cenc = model.contact_vae, model.contact_vae.encode
+        s_t = a.contact_target_scale
+        cv.encode = lambda f, c, t: cenc(f, c, t * s_t)  # type: ignore[method-assign]
     if a.input_scale != 1.0:
         bb, fwd, grp = model.backbone, model.backbone.forward, model.backbone.grouping
         bb.forward = lambda p, nrm, g=None: fwd(p * a.input_scale, nrm, g)  # type: ignore[method-assign]
