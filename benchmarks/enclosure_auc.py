@@ -28,16 +28,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
-def auc(score: np.ndarray, label: np.ndarray) -> float:
-    """P(score of a positive > score of a negative), ties counting half."""
-    pos, neg = score[label], score[~label]
-    if not len(pos) or not len(neg):
-        return float("nan")
-    return float(((pos[:, None] > neg[None]) + 0.5 * (pos[:, None] == neg[None])).mean())
-
-
 def main() -> int:
     import torch
+    from closing_trial import _auc as auc
     from closing_trial import _load
 
     from forcegrasp.model.evaluate.benchmark import object_rotations
@@ -84,10 +77,9 @@ def main() -> int:
         print(f"| {name} | " + " | ".join(f"{auc(s, lab):.3f}" for lab in labels.values())
               + f" | {share} |")  # fmt: skip
     e = np.asarray(feats["enclosure"])
-    for cut in (0.0,):
-        sel = e > cut
-        print(f"enclosure > {cut}: {sel.sum()} grasps, MuJoCo 1 s held {labels['hold_1s'][sel].mean():.0%}; "
-              f"others {labels['hold_1s'][~sel].mean():.0%}")  # fmt: skip
+    sel = e > 0.0
+    print(f"enclosure > 0.0: {sel.sum()} grasps, MuJoCo 1 s held {labels['hold_1s'][sel].mean():.0%}; "
+          f"others {labels['hold_1s'][~sel].mean():.0%}")  # fmt: skip
     return 0
 
 

@@ -16,7 +16,7 @@ from forcegrasp.model.objects.types import GraspObject
 from forcegrasp.model.optimize import losses as L
 from forcegrasp.model.optimize.config import SynthConfig
 from forcegrasp.model.optimize.force_closure import ForceClosureResult, force_closure_qp
-from forcegrasp.model.optimize.grip import enclosure, squeeze_balance
+from forcegrasp.model.optimize.grip import enclosure, sdf_normals, squeeze_balance
 
 
 def soft_part_contacts(
@@ -154,10 +154,11 @@ def assess_hands(
         per_part, _ = L.part_distances(obj_pts, verts, out.parts)
         cp, cn, _, dmin = soft_part_contacts(per_part, obj_pts, obj_nrm)
         sdf_v = obj.sdf(verts)
+        nrm_v = sdf_normals(obj, verts)  # shared by the three read-outs
         g_t = torch.as_tensor(g_unit, dtype=torch.float32)
-        balance = squeeze_balance(obj, verts, sdf_v, g_t)
-        encl = enclosure(obj, verts, sdf_v)
-        encl_g = enclosure(obj, verts, sdf_v, g_t)
+        balance = squeeze_balance(obj, verts, sdf_v, g_t, normals=nrm_v)
+        encl = enclosure(obj, verts, sdf_v, normals=nrm_v)
+        encl_g = enclosure(obj, verts, sdf_v, g_t, normals=nrm_v)
     recs = []
     for b in range(out.batch_size):
         d = dmin[b].numpy().astype(np.float64)

@@ -130,6 +130,7 @@ def squeeze_balance(
     g_unit: torch.Tensor,
     weight_depth_m: float = 0.002,
     eps_m: float = 1e-4,
+    normals: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The balance of the squeeze (module docstring), (B,), differentiable in the depths.
 
@@ -142,11 +143,12 @@ def squeeze_balance(
             MuJoCo 1 s hold and 0.85 for PyBullet's).
         eps_m: added to the summed depth, so that a hand that does not penetrate reads about
             ``weight_depth_m / eps_m`` (unbalanced: nothing carries the weight).
+        normals: (B, V, 3) ``sdf_normals(obj, vertices)`` when the caller has them already.
 
     The normals are the SDF's (no gradient); the gradient moves the depths.
     """
     depth = torch.relu(-sdf)
-    nrm = sdf_normals(obj, vertices)
+    nrm = sdf_normals(obj, vertices) if normals is None else normals
     net = (depth[..., None] * nrm).sum(1) - weight_depth_m * g_unit.to(depth.dtype)
     return net.norm(dim=-1) / (depth.sum(1) + eps_m)
 
@@ -167,6 +169,7 @@ def enclosure(
     g_unit: torch.Tensor | None = None,
     within_deg: float = 60.0,
     directions: int = 256,
+    normals: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The enclosure of each hand's penetration (module docstring), (B,) in [-1, 1], no gradient.
 
@@ -175,6 +178,8 @@ def enclosure(
         g_unit: (3,) gravity direction; when given, only the escape directions within
             ``within_deg`` of it count (the gravity enclosure).
         directions: directions sampled on the sphere.
+        normals: (B, V, 3) ``sdf_normals(obj, vertices)`` when the caller has them already
+            (otherwise only the penetrating vertices' are computed).
     """
     d = sphere_directions(directions)
     if g_unit is not None:
@@ -186,7 +191,10 @@ def enclosure(
             inside = sdf[b] < 0.0
             if not bool(inside.any()):
                 continue
-            n = sdf_normals(obj, vertices[b][inside].float())
+            if normals is None:
+                n = sdf_normals(obj, vertices[b][inside].float())
+            else:
+                n = normals[b][inside].float()
             out[b] = (n @ d.T).max(dim=0).values.min()
     return out
 
@@ -213,7 +221,6 @@ def escape_cover_term(
         vertices: (B, V, 3) metres; sdf: (B, V) signed distances (negative inside).
     """
     d = sphere_directions(directions)
-    bsz = vertices.shape[0]
     with torch.no_grad():
         s = sdf.detach()
         n = sdf_normals(obj, vertices)  # (B, V, 3)
@@ -227,7 +234,7 @@ def escape_cover_term(
         use = open_dir & cand.any(dim=1)
     picked = torch.gather(sdf, 1, best)  # (B, K), differentiable
     pull = torch.relu(picked + reach_m) * use
-    return pull.sum(1) / float(directions) * 100.0 if bsz else pull.sum(1)
+    return pull.sum(1) / float(directions) * 100.0
 
 
 def squeeze_parts(types: list[str]) -> torch.Tensor:
