@@ -98,6 +98,18 @@ class SynthConfig:
         size_rule: choose the grasp type from the local size and the spin from the thin
             direction (``candidates``); False gives the old uniform types and random spin.
         spin_jitter_rad: standard deviation of the spin about the thin-direction alignment.
+        span_rule: measure the object's whole cross-section across each approach instead of a
+            patch (``candidates.cross_span``): of ``span_tries`` approaches drawn in the band,
+            one where the object is at most ``wrap_max_width_m`` wide across the closing
+            direction is taken (the narrowest when none is), and the type and spin follow that
+            width. Of the fitting approaches, those whose surface point lies within
+            ``span_com_slack_m`` of the nearest one to the centre of mass are drawn from.
+            ``span_slab_m`` is the half-width of the hand's slab along the knuckles.
+        span_pinch_share: with ``span_rule``, this share of the candidates whose cross-section
+            is at most ``span_pinch_max_width_m`` wide become a ``span_pinch_type`` pinch across
+            the whole width: the pads opened to the width plus ``span_pinch_clearance_m``, their
+            centre ``span_pinch_inset_m`` past the surface (at most 0.4 of the object's depth
+            along the approach), so that thumb and fingers straddle the object.
         squeeze_depth_m: after contact, the squeezing parts (the thumb pad and the pre-shape's
             opposing pads and palm) are pulled this deep into the object and their vertices are
             not penalised down to this depth (the target of 1-3 mm of the issue).
@@ -165,6 +177,16 @@ class SynthConfig:
     local_radius_m: float = 0.05
     size_rule: bool = True
     spin_jitter_rad: float = 0.3
+    span_rule: bool = False
+    span_tries: int = 24
+    span_slab_m: float = 0.03
+    wrap_max_width_m: float = 0.085
+    span_com_slack_m: float = 0.02
+    span_pinch_share: float = 0.0
+    span_pinch_type: str = "tripod"
+    span_pinch_max_width_m: float = 0.075
+    span_pinch_clearance_m: float = 0.015
+    span_pinch_inset_m: float = 0.015
     squeeze_depth_m: float = 0.003
     squeeze_cap_m: float = 0.0045
     squeeze_start: float = 0.5
