@@ -14,7 +14,9 @@ of the per-object mean map (the best a model that ignores the latent does, rough
 Diagnostics (not recipes): ``--detach-force-features`` (the force stage reads the object features
 without sending gradient to PointNet++), ``--input-scale`` (points multiplied before PointNet++),
 ``--logvar-init`` (initial log-variance of every encoder), ``--grad-clip`` (total gradient norm),
-``--contact-target-scale`` (the contact map multiplied where the contact encoder reads it).
+``--contact-target-scale`` (the contact map multiplied where the contact encoder reads it),
+``--contact-pool max+weighted`` (the contact encoder adds the contact-weighted mean of its point
+features to its max-pool).
 Issue 11's findings: ``benchmarks/results/generator_recipe_s3/report.md``.
 """
 
@@ -63,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--logvar-init", type=float, default=None)
     ap.add_argument("--grad-clip", type=float, default=0.0)
     ap.add_argument("--contact-target-scale", type=float, default=1.0)
+    ap.add_argument("--contact-pool", choices=("max", "max+weighted"), default="max")
     a = ap.parse_args(argv)
 
     import torch
@@ -99,6 +102,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         cv, cenc = model.contact_vae, model.contact_vae.encode
         s_t = a.contact_target_scale
         cv.encode = lambda f, c, t: cenc(f, c, t * s_t)  # type: ignore[method-assign]
+    if a.contact_pool == "max+weighted":
+        cv = model.contact_vae
+
+        def pooled_encode(f, c, t, cv=cv):
+            # The encoder's pooled feature plus the contact-weighted mean of its point features:
+            # the latent sees the features of where the hand touches, not one channel in 65.
+            x = torch.cat([u for u in (f, c, t) if u is not None], -1)
+            h = cv.enc_point(x)
+            w = t[..., :1].clamp(min=0.0)
+            pooled = h.max(dim=1).values + (w * h).sum(1) / w.sum(1).clamp(min=1e-6)
+            mu, logvar = cv.enc_head(pooled).chunk(2, dim=-1)
+            return mu, logvar.clamp(-10.0, 10.0)
+
+        cv.encode = pooled_encode  # type: ignore[method-assign]
     if a.input_scale != 1.0:
         bb, fwd, grp = model.backbone, model.backbone.forward, model.backbone.grouping
         bb.forward = lambda p, nrm, g=None: fwd(p * a.input_scale, nrm, g)  # type: ignore[method-assign]

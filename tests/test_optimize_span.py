@@ -71,3 +71,23 @@ def test_span_rule_puts_every_candidate_across_a_wrappable_width(slab_points):
     patch = widths(SynthConfig())
     assert (span <= 0.095).mean() >= 0.9
     assert (patch <= 0.095).mean() < (span <= 0.095).mean()
+
+
+def test_strict_opposition_refuses_two_faces_of_an_edge():
+    from forcegrasp.model.optimize.assess import pads_oppose
+    from forcegrasp.model.optimize.grip import FINGER_PADS, THUMB_PAD
+
+    dmin = np.full(16, 0.02)
+    normals = np.zeros((16, 3))
+    dmin[THUMB_PAD], dmin[FINGER_PADS[0]] = -0.001, -0.002
+    normals[THUMB_PAD] = [0.0, 0.05, 1.0]  # the top face
+    normals[FINGER_PADS[0]] = [1.0, -0.05, 0.0]  # a side face: an edge between them
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    assert pads_oppose(dmin, normals, 0.005)  # more than 90 degrees apart
+    assert not pads_oppose(dmin, normals, 0.005, max_cos=-0.7)
+    normals[FINGER_PADS[0]] = [0.1, 0.0, -1.0]  # the opposite face
+    normals[FINGER_PADS[0]] /= np.linalg.norm(normals[FINGER_PADS[0]])
+    assert pads_oppose(dmin, normals, 0.005, max_cos=-0.7)
+    dmin[THUMB_PAD] = 0.003  # near, not touching: no push in a static-hand simulator
+    assert pads_oppose(dmin, normals, 0.005, max_cos=-0.7)
+    assert not pads_oppose(dmin, normals, 0.0, max_cos=-0.7)

@@ -42,15 +42,18 @@ def soft_part_contacts(
     return p, n, strength, dmin
 
 
-def pads_oppose(dmin: np.ndarray, normals: np.ndarray, contact_m: float) -> bool:
+def pads_oppose(
+    dmin: np.ndarray, normals: np.ndarray, contact_m: float, max_cos: float = 0.0
+) -> bool:
     """The thumb pad and some finger pad both within ``contact_m`` of the surface with contact
-    normals more than 90 degrees apart (``dmin`` (16,) metres, ``normals`` (16, 3))."""
+    normals whose cosine is below ``max_cos`` (0: more than 90 degrees apart) (``dmin`` (16,)
+    metres, ``normals`` (16, 3))."""
     from forcegrasp.model.optimize.grip import FINGER_PADS, THUMB_PAD
 
     if dmin[THUMB_PAD] >= contact_m:
         return False
     nt = normals[THUMB_PAD]
-    return any(dmin[h] < contact_m and float(nt @ normals[h]) < 0.0 for h in FINGER_PADS)
+    return any(dmin[h] < contact_m and float(nt @ normals[h]) < max_cos for h in FINGER_PADS)
 
 
 def is_tray(
@@ -178,7 +181,14 @@ def assess_hands(
         total_f = part_force.sum()
         palm_share = float(part_force[0] / total_f) if total_f > 0 else 0.0
         n_parts = int(act.sum())
-        opposed = pads_oppose(d, n, cfg.contact_dist_m)
+        opposed = pads_oppose(
+            d,
+            n,
+            cfg.contact_dist_m
+            if cfg.rank_opposition_touch_m is None
+            else cfg.rank_opposition_touch_m,
+            cfg.rank_opposition_max_cos,
+        )
         tray = is_tray(out.vertices[b], out.joints[b], out.parts, g_unit)
         score = (
             sol.energy

@@ -133,6 +133,12 @@ class SynthConfig:
             25.5 % -> 21.5 %, distinction 5.5 % -> 4.0 %, stable at 35 steps 49.5 % -> 50.0 %.
         rank_opposition_penalty: added to the ranking score of a candidate whose thumb pad does not
             oppose a finger pad (contact normals more than 90 degrees apart).
+        rank_opposition_max_cos: the ranking's pads oppose when the cosine of their contact
+            normals is below this (0: more than 90 degrees apart, the evaluation's definition;
+            two faces of an edge pass that).
+        rank_opposition_touch_m: the ranking's pads count within this distance of the surface
+            (None: ``contact_dist_m``; 0 asks for penetration, the only contact the static-hand
+            simulators push back on).
         rank_tray_penalty: added to the ranking score of a tray pose (palm centroid below the
             centre of mass, palm facing within 60 degrees of up).
         w_attract, w_pene, w_fc, w_palm_only, w_thumb, w_prior, w_self_pene: loss weights.
@@ -197,6 +203,8 @@ class SynthConfig:
     rank_gravity_enclosure: float = 0.0
     enclosure_margin: float = 0.2
     rank_opposition_penalty: float = 10.0
+    rank_opposition_max_cos: float = 0.0
+    rank_opposition_touch_m: float | None = None
     rank_tray_penalty: float = 3.0
     w_attract: float = 1.0
     w_pene: float = 1.0
