@@ -98,24 +98,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         enc, dec = fv.encode, fv.decode
         fv.encode = lambda f, c, t: enc(f.detach(), c, t)  # type: ignore[method-assign]
         fv.decode = lambda f, c, z: dec(f.detach(), c, z)  # type: ignore[method-assign]
+    if a.contact_pool != "max":
+        model.contact_vae.pool = a.contact_pool  # the network option (cvae.StageCVAE)
     if a.contact_target_scale != 1.0:
         cv, cenc = model.contact_vae, model.contact_vae.encode
         s_t = a.contact_target_scale
         cv.encode = lambda f, c, t: cenc(f, c, t * s_t)  # type: ignore[method-assign]
-    if a.contact_pool == "max+weighted":
-        cv = model.contact_vae
-
-        def pooled_encode(f, c, t, cv=cv):
-            # The encoder's pooled feature plus the contact-weighted mean of its point features:
-            # the latent sees the features of where the hand touches, not one channel in 65.
-            x = torch.cat([u for u in (f, c, t) if u is not None], -1)
-            h = cv.enc_point(x)
-            w = t[..., :1].clamp(min=0.0)
-            pooled = h.max(dim=1).values + (w * h).sum(1) / w.sum(1).clamp(min=1e-6)
-            mu, logvar = cv.enc_head(pooled).chunk(2, dim=-1)
-            return mu, logvar.clamp(-10.0, 10.0)
-
-        cv.encode = pooled_encode  # type: ignore[method-assign]
     if a.input_scale != 1.0:
         bb, fwd, grp = model.backbone, model.backbone.forward, model.backbone.grouping
         bb.forward = lambda p, nrm, g=None: fwd(p * a.input_scale, nrm, g)  # type: ignore[method-assign]

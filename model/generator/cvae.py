@@ -31,13 +31,20 @@ class StageCVAE(nn.Module):
         target_dim: channels of this stage's map (1 for contact, 16 for part and force one-hots).
         out_dim: channels the decoder emits per point (logits).
         latent_dim: L.
+        pool: how the encoder pools its point features: ``"max"``, or ``"max+weighted"``: the
+            max-pool plus the mean weighted by the target's first channel (for the contact
+            stage, the features of where the hand touches; one channel in 65 of the encoder's
+            input otherwise, which the latent then barely reads).
     """
 
     def __init__(
         self, feat_dim: int, cond_dim: int, target_dim: int, out_dim: int, latent_dim: int = 16,
-        hidden: int = 128,
+        hidden: int = 128, pool: str = "max",
     ):  # fmt: skip
         super().__init__()
+        if pool not in ("max", "max+weighted"):
+            raise ValueError(f"unknown pool {pool!r}: 'max' or 'max+weighted'")
+        self.pool = pool
         self.latent_dim = latent_dim
         self.enc_point = _point_mlp(feat_dim + cond_dim + target_dim, hidden, hidden)
         self.enc_head = nn.Linear(hidden, 2 * latent_dim)
@@ -48,7 +55,11 @@ class StageCVAE(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``feats (B, N, D)``, ``cond (B, N, Cc)``, ``target (B, N, Ct)`` -> ``mu, logvar (B, L)``."""
         x = torch.cat([t for t in (feats, cond, target) if t is not None], -1)
-        pooled = self.enc_point(x).max(dim=1).values
+        h = self.enc_point(x)
+        pooled = h.max(dim=1).values
+        if self.pool == "max+weighted":
+            w = target[..., :1].clamp(min=0.0)
+            pooled = pooled + (w * h).sum(1) / w.sum(1).clamp(min=1e-6)
         mu, logvar = self.enc_head(pooled).chunk(2, dim=-1)
         return mu, logvar.clamp(-10.0, 10.0)
 

@@ -32,6 +32,7 @@ class GeneratorConfig:
     hidden: int = 128
     pointnet: PointNet2Config = PointNet2Config()
     force_branch: bool = True  # False: ablation without the force cVAE (no force output)
+    contact_pool: str = "max"  # the contact encoder's pooling (``cvae.StageCVAE``)
 
 
 @dataclass
@@ -70,7 +71,7 @@ class ForceAwareGenerator(nn.Module):
         c = self.config = config or GeneratorConfig()
         d = c.pointnet.out_dim
         self.backbone = PointNet2(c.pointnet)
-        self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden)
+        self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden, c.contact_pool)
         self.part_vae = StageCVAE(d, 1, c.num_parts, c.num_parts, c.latent_dim, c.hidden)
         self.force_vae: StageCVAE | None = None
         if c.force_branch:
