@@ -104,12 +104,17 @@ class SynthConfig:
             direction is taken (the narrowest when none is), and the type and spin follow that
             width. Of the fitting approaches, those whose surface point lies within
             ``span_com_slack_m`` of the nearest one to the centre of mass are drawn from.
-            ``span_slab_m`` is the half-width of the hand's slab along the knuckles.
+            ``span_slab_m`` is the half-width of the hand's slab along the knuckles. Off: on 96
+            grasps of 8 large training objects it raised the opposition share (66 -> 77 %) and
+            cut the tray share (25 -> 15 %) but not the MuJoCo 1 s hold (8.3 % either way), and
+            on the smaller objects of the enclosure trial the top-ranked grasp held 1 s in
+            20.8 % against 45.8 % (``benchmarks/results/span_trial``).
         span_pinch_share: with ``span_rule``, this share of the candidates whose cross-section
             is at most ``span_pinch_max_width_m`` wide become a ``span_pinch_type`` pinch across
             the whole width: the pads opened to the width plus ``span_pinch_clearance_m``, their
             centre ``span_pinch_inset_m`` past the surface (at most 0.4 of the object's depth
-            along the approach), so that thumb and fingers straddle the object.
+            along the approach), so that thumb and fingers straddle the object. 0: at 0.6 the
+            large objects' 1 s hold fell to 2-4 % (``benchmarks/results/span_trial``).
         squeeze_depth_m: after contact, the squeezing parts (the thumb pad and the pre-shape's
             opposing pads and palm) are pulled this deep into the object and their vertices are
             not penalised down to this depth (the target of 1-3 mm of the issue).
