@@ -230,3 +230,31 @@ def test_candidates_come_from_every_side_and_fit_the_local_size(layer):
     assert (new < -0.5).any() and (np.abs(new) < 0.5).any() and (new > 0.85).any()
     old = approach_cosines(v1_config())
     assert (old > 0.1).all()  # the first synthesizer: from below or the side-below only
+
+
+def test_antipode_term_is_near_zero_on_a_pinch_and_measures_a_pad_short_of_the_far_face(pinch):
+    from forcegrasp.model.optimize import grip
+
+    mask = grip.opposition_masks(["precision_pinch"])
+    hand, box = pinch
+    j = hand.joints[0].detach().double().numpy()
+    axis = j[FINGER_TIP_KEYPOINT["index"]] - j[FINGER_TIP_KEYPOINT["thumb"]]
+    axis /= np.linalg.norm(axis)
+    # The same box, its index-side face moved 4 cm further out: the index pad is now 4 cm short
+    # of the thumb pad's antipode.
+    long_box = box.copy()
+    far = (long_box.vertices - long_box.vertices.mean(0)) @ axis > 0.0
+    long_box.vertices[far] += 0.04 * axis
+    centre = np.asarray(long_box.center_mass)
+    long_box.apply_translation(-centre)
+    vals = {}
+    for name, mesh, shift in (("pinch", box, np.zeros(3)), ("short", long_box, -centre)):
+        obj = _load(mesh)
+        v = (hand.vertices.detach() + torch.tensor(shift, dtype=torch.float32)).requires_grad_(True)
+        term = grip.antipode_term(obj, v, obj.sdf(v), hand.parts, mask)
+        term.sum().backward()
+        assert v.grad is not None
+        vals[name] = (float(term[0].detach()), float(v.grad.abs().sum()))
+    assert vals["pinch"][0] < 1.0  # the index pad sits by the thumb pad's antipode (cm)
+    # Short of the far face: centimetres (the least over both anchors), and a gradient.
+    assert vals["short"][0] > vals["pinch"][0] + 1.5 and vals["short"][1] > 0.0

@@ -126,6 +126,9 @@ class SynthConfig:
         w_cover: weight of the escape-cover pull (``grip.escape_cover_term``) during the squeeze:
             for each escape direction of the enclosure, the hand vertex near the surface that
             would close it is pulled into the object.
+        w_antipode: weight of the antipode pull (``grip.antipode_term``, centimetres): the
+            nearest allowed finger pad is pulled to where the ray from the thumb pad along the
+            inward normal leaves the object, so that the pads face each other on opposite faces.
         rank_enclosure, rank_gravity_enclosure: added to the ranking score times how far the
             final hand's enclosure (``grip.enclosure``: over all escape directions; over those
             within 60 degrees of gravity) falls short of ``enclosure_margin``.
@@ -204,6 +207,7 @@ class SynthConfig:
     w_oppose: float = 1.0
     w_cap: float = 100.0
     w_cover: float = 0.0
+    w_antipode: float = 0.0
     rank_enclosure: float = 0.0
     rank_gravity_enclosure: float = 0.0
     enclosure_margin: float = 0.2

@@ -123,6 +123,55 @@ def opposition_term(
     return torch.relu(margin - best), best.detach()
 
 
+def antipode_term(
+    obj,
+    vertices: torch.Tensor,
+    sdf: torch.Tensor,
+    parts: torch.Tensor,
+    finger_mask: torch.Tensor,
+    near_m: float = 0.01,
+    reach_m: float = 0.12,
+    step_m: float = 0.002,
+) -> torch.Tensor:
+    """Pull the thumb pad and a finger pad onto each other's antipodes, (B,) centimetres.
+
+    The antipode of a pad near the surface is where the ray from its deepest vertex along the
+    inward normal there leaves the object (sampled every ``step_m`` up to ``reach_m``). A pad at
+    the antipode of another faces it across the object on the opposite face, with the line
+    between them along both normals: the pinch that two flat pads make, which holds in the
+    static-hand simulators (``benchmarks/results/span_trial``). Two faces of an edge pass the
+    90-degree opposition check, yet push the object the same way. The term is the least, over
+    the allowed finger pads, of the distance of the finger pad to the thumb pad's antipode, or of
+    the thumb pad to the finger pad's antipode (whichever pad is within ``near_m`` of the
+    surface anchors; often the thumb is the one left centimetres away). Antipodes and normals are
+    held (no gradient): the term moves the other pad. Zero when no pair has an anchor.
+
+    Args:
+        vertices: (B, V, 3); sdf: (B, V); parts: (V,) long.
+        finger_mask: (B, 4) finger pads allowed to oppose (``opposition_masks``).
+    """
+    pts, vals = part_deepest(vertices, sdf, parts, (THUMB_PAD,) + FINGER_PADS)  # (B, 5, 3)
+    bsz, n_pads = pts.shape[:2]
+    with torch.no_grad():
+        p0 = pts.detach()
+        nrm = sdf_normals(obj, p0)  # (B, 5, 3) outward
+        s = torch.arange(1, int(reach_m / step_m) + 1, dtype=p0.dtype) * step_m  # (S,)
+        ray = p0[:, :, None] - s[None, None, :, None] * nrm[:, :, None]  # (B, 5, S, 3)
+        inside = (obj.sdf(ray.reshape(bsz, -1, 3)) < 0.0).reshape(bsz, n_pads, -1)
+        out_after = (torch.cumsum(inside.to(torch.int64), dim=2) > 0) & ~inside
+        has = out_after.any(dim=2) & (vals.detach() < near_m)  # (B, 5): an anchor with an exit
+        k = out_after.to(torch.int64).argmax(dim=2)  # (B, 5)
+        q = torch.gather(ray, 2, k[..., None, None].expand(-1, -1, 1, 3))[:, :, 0]  # (B, 5, 3)
+    big = torch.full((bsz, n_pads - 1), 1e3, dtype=pts.dtype)
+    # A finger pad to the thumb's antipode, and the thumb to each finger pad's antipode.
+    to_thumb_q = (pts[:, 1:] - q[:, :1]).norm(dim=-1)
+    to_finger_q = (pts[:, :1] - q[:, 1:]).norm(dim=-1)
+    d1 = torch.where(finger_mask & has[:, :1], to_thumb_q, big)
+    d2 = torch.where(finger_mask & has[:, 1:], to_finger_q, big)
+    best = torch.minimum(d1, d2).min(dim=1).values
+    return torch.where(best < 1e2, best * 100.0, torch.zeros_like(best))
+
+
 def squeeze_balance(
     obj,
     vertices: torch.Tensor,
@@ -281,6 +330,7 @@ __all__ = [
     "enclosure",
     "escape_cover_term",
     "inside_hand_penetration_allowed",
+    "antipode_term",
     "opposition_masks",
     "opposition_term",
     "part_deepest",

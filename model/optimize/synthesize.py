@@ -300,6 +300,10 @@ def optimise_candidates(
             oppose, _ = G.opposition_term(obj, out.vertices, sdf, out.parts, finger_mask)
         else:
             oppose = torch.zeros(bsz)
+        if cfg.w_antipode > 0:
+            antipode = G.antipode_term(obj, out.vertices, sdf, out.parts, finger_mask)
+        else:
+            antipode = torch.zeros(bsz)
         if cfg.w_cover > 0 and squeezing:
             cover = G.escape_cover_term(obj, out.vertices, sdf)
         else:
@@ -316,6 +320,7 @@ def optimise_candidates(
             + cfg.w_thumb * thumb * 100.0
             + cfg.w_oppose * oppose * 100.0
             + cfg.w_cover * cover
+            + cfg.w_antipode * antipode
             + cfg.w_prior * prior_l
             + cfg.w_self_pene * selfp
         )
@@ -325,7 +330,7 @@ def optimise_candidates(
             pose.copy_(torch.minimum(torch.maximum(pose, lo), hi))
         if history is not None:
             terms = {"attract": attract, "pene": pene, "cap": cap, "fc": fc, "fc_no_palm": fc_np,
-                     "thumb": thumb, "oppose": oppose, "cover": cover, "prior": prior_l, "self_pene": selfp,
+                     "thumb": thumb, "oppose": oppose, "cover": cover, "antipode": antipode, "prior": prior_l, "self_pene": selfp,
                      "total": loss}  # fmt: skip
             for k, v in terms.items():
                 history.setdefault(k, []).append(float(v.detach().mean()))
