@@ -149,7 +149,9 @@ def test_squeeze_sinks_the_squeezing_parts_and_stays_under_the_cap(layer):
     nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
     depths = {}
     for target in (0.0, 0.002):
-        cfg = SynthConfig(steps=80, squeeze_depth_m=target, squeeze_start=0.4)
+        # The squeeze alone: the antipode pull (on by default) also presses pads in, by up to
+        # 1.5 mm here without any squeeze.
+        cfg = SynthConfig(steps=80, squeeze_depth_m=target, squeeze_start=0.4, w_antipode=0.0)
         cands = make_candidates(obj, layer, 3, np.array([0, 0, 1.0]), cfg, np.random.default_rng(3))
         p = optimise_candidates(obj, layer, cands, np.array([0, 0, -1.0]), cfg, pts, nrm)
         with torch.no_grad():

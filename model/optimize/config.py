@@ -126,9 +126,17 @@ class SynthConfig:
         w_cover: weight of the escape-cover pull (``grip.escape_cover_term``) during the squeeze:
             for each escape direction of the enclosure, the hand vertex near the surface that
             would close it is pulled into the object.
-        w_antipode: weight of the antipode pull (``grip.antipode_term``, centimetres): the
-            nearest allowed finger pad is pulled to where the ray from the thumb pad along the
-            inward normal leaves the object, so that the pads face each other on opposite faces.
+        w_antipode: weight of the antipode pull (``grip.antipode_term``, centimetres): a finger
+            pad is pulled to where the ray from the thumb pad along the inward normal leaves the
+            object, or the thumb pad to a finger pad's, so that the pads face each other on
+            opposite faces. At 3 (the default since 2026-12-15), on 96 grasps of training objects
+            the MuJoCo 1 s hold went from 21.9 % to 29.2 %, PyBullet's 35-step stable rate from
+            53.1 % to 68.8 % and pad opposition from 73 % to 85 %
+            (``benchmarks/results/span_trial``); on HO3D (200 grasps,
+            ``benchmarks/results/ho3d_physics-antipode_r20`` against the earlier default's
+            ``ho3d_physics_r20``) stable at 35 steps 49.5 % -> 62.0 %, at 1 s
+            25.5 % -> 26.5 %, distinction 5.5 % -> 6.0 %, opposition 53.5 % -> 74.0 %, contact
+            100 % -> 99.5 %.
         rank_enclosure, rank_gravity_enclosure: added to the ranking score times how far the
             final hand's enclosure (``grip.enclosure``: over all escape directions; over those
             within 60 degrees of gravity) falls short of ``enclosure_margin``.
@@ -207,7 +215,7 @@ class SynthConfig:
     w_oppose: float = 1.0
     w_cap: float = 100.0
     w_cover: float = 0.0
-    w_antipode: float = 0.0
+    w_antipode: float = 3.0
     rank_enclosure: float = 0.0
     rank_gravity_enclosure: float = 0.0
     enclosure_margin: float = 0.2
@@ -267,6 +275,7 @@ def v1_config() -> SynthConfig:
         size_rule=False,
         squeeze_depth_m=0.0,
         w_cover=0.0,
+        w_antipode=0.0,
         rank_enclosure=0.0,
         rank_gravity_enclosure=0.0,
         w_oppose=0.0,
