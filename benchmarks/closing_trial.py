@@ -47,6 +47,26 @@ def _load(name: str, rot: np.ndarray):
     return load_training_object(name, 0, (float(g[0]), float(g[1]), float(g[2])))
 
 
+def trial_hand(z, row: dict, layer, seed: int):
+    """The object and the posed hand (``HandOutput``, batch 1) of one row of a ``score`` run,
+    from the ``synth`` npz ``z`` (rotations drawn with ``seed``, as the trial drew them)."""
+    import torch
+
+    from forcegrasp.model.evaluate.benchmark import object_rotations
+
+    sel = (z["object"] == row["object"]) & (z["rot"] == row["rot"]) & (z["k"] == row["k"])
+    i = int(np.flatnonzero(sel)[0])
+    rot = object_rotations(row["object"], int(z["rot"].max()) + 1, seed)[row["rot"]]
+    obj = _load(row["object"], rot)
+    with torch.no_grad():
+        out = layer(
+            global_orient=torch.as_tensor(z["go"][i : i + 1]).float(),
+            hand_pose=torch.as_tensor(z["pose"][i : i + 1]).float() - layer.pose_offset,
+            transl=torch.as_tensor(z["tr"][i : i + 1]).float(),
+        )
+    return obj, out
+
+
 def _cfg_overrides(base, items):
     kw = {}
     for item in items:

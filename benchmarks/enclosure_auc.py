@@ -31,9 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def main() -> int:
     import torch
     from closing_trial import _auc as auc
-    from closing_trial import _load
+    from closing_trial import trial_hand
 
-    from forcegrasp.model.evaluate.benchmark import object_rotations
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.optimize.grip import enclosure, squeeze_balance
 
@@ -46,20 +45,12 @@ def main() -> int:
     layer = HandLayer.default()
     z = np.load(args.grasps)
     rows = [json.loads(line) for line in open(args.rows)]
-    n_rot = int(z["rot"].max()) + 1
     g = torch.tensor([0.0, 0.0, -1.0])
     feats: dict[str, list[float]] = {"enclosure": [], "gravity_enclosure": [], "balance": [],
                                      "parts": []}  # fmt: skip
     for row in rows:
-        i = int(np.flatnonzero((z["object"] == row["object"]) & (z["rot"] == row["rot"]) &
-                               (z["k"] == row["k"]))[0])  # fmt: skip
-        obj = _load(row["object"], object_rotations(row["object"], n_rot, args.seed)[row["rot"]])
+        obj, out = trial_hand(z, row, layer, args.seed)
         with torch.no_grad():
-            out = layer(
-                global_orient=torch.as_tensor(z["go"][i : i + 1]).float(),
-                hand_pose=torch.as_tensor(z["pose"][i : i + 1]).float() - layer.pose_offset,
-                transl=torch.as_tensor(z["tr"][i : i + 1]).float(),
-            )
             sdf = obj.sdf(out.vertices)
             feats["enclosure"].append(float(enclosure(obj, out.vertices, sdf)[0]))
             feats["gravity_enclosure"].append(float(enclosure(obj, out.vertices, sdf, g)[0]))

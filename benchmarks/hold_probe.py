@@ -66,30 +66,18 @@ def stage_pads(args) -> int:
 
 def _grasps(args, names):
     """Yield (row, hand mesh, object, convex parts) for the rows of ``names``."""
-    import torch
-
     sys.path.insert(0, str(Path(__file__).parent))
-    from closing_trial import _load
+    from closing_trial import trial_hand
 
-    from forcegrasp.model.evaluate.benchmark import object_rotations
     from forcegrasp.model.hand import HandLayer
 
     z = np.load(args.grasps)
     layer = HandLayer.default()
-    n_rot = int(z["rot"].max()) + 1
     for line in open(args.rows):
         row = json.loads(line)
         if row["object"] not in names:
             continue
-        sel = (z["object"] == row["object"]) & (z["rot"] == row["rot"]) & (z["k"] == row["k"])
-        i = int(np.flatnonzero(sel)[0])
-        obj = _load(row["object"], object_rotations(row["object"], n_rot, args.seed)[row["rot"]])
-        with torch.no_grad():
-            out = layer(
-                global_orient=torch.as_tensor(z["go"][i : i + 1]).float(),
-                hand_pose=torch.as_tensor(z["pose"][i : i + 1]).float() - layer.pose_offset,
-                transl=torch.as_tensor(z["tr"][i : i + 1]).float(),
-            )
+        obj, out = trial_hand(z, row, layer, args.seed)
         parts = [p for p in obj.convex_parts() if len(p.vertices) >= 4]
         yield row, out.mesh(0), obj, parts
 
