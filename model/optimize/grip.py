@@ -78,6 +78,17 @@ def part_deepest(
     return torch.stack(pts, dim=1), torch.stack(vals, dim=1)
 
 
+def pad_contacts(
+    obj, vertices: torch.Tensor, sdf: torch.Tensor, parts: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The thumb pad's and the four finger pads' deepest vertices (B, 5, 3) (differentiable),
+    their signed distances (B, 5) and the object's outward normals there (B, 5, 3, no gradient):
+    what :func:`opposition_term` and :func:`antipode_term` read. Compute it once per step and
+    pass it to both as ``pads``."""
+    pts, vals = part_deepest(vertices, sdf, parts, (THUMB_PAD,) + FINGER_PADS)
+    return pts, vals, sdf_normals(obj, pts)
+
+
 def opposition_masks(types: list[str]) -> torch.Tensor:
     """(B, 4) which finger pads (index, middle, ring, pinky) may oppose the thumb, per grasp type:
     the pre-shape's distal contact parts (all four for types that list none)."""
@@ -99,6 +110,7 @@ def opposition_term(
     finger_mask: torch.Tensor,
     margin: float = 0.7,
     near_m: float = 0.01,
+    pads: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The opposition term (module docstring), (B,), and the opposition score (B,) in [-1, 1].
 
@@ -108,11 +120,11 @@ def opposition_term(
 
     Args:
         finger_mask: (B, 4) finger pads allowed to oppose (``opposition_masks``).
+        pads: :func:`pad_contacts` of these vertices, when the caller has it already.
     """
-    pts, vals = part_deepest(vertices, sdf, parts, (THUMB_PAD,) + FINGER_PADS)
+    pts, vals, nrm = pad_contacts(obj, vertices, sdf, parts) if pads is None else pads
     near = vals.detach() < near_m
     finger_mask = finger_mask & near[:, 1:] & near[:, :1]
-    nrm = sdf_normals(obj, pts)
     pt, nt = pts[:, :1], nrm[:, :1]
     pf, nf = pts[:, 1:], nrm[:, 1:]
     u = pf - pt
@@ -132,6 +144,7 @@ def antipode_term(
     near_m: float = 0.01,
     reach_m: float = 0.12,
     step_m: float = 0.002,
+    pads: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Pull the thumb pad and a finger pad onto each other's antipodes, (B,) centimetres.
 
@@ -149,12 +162,12 @@ def antipode_term(
     Args:
         vertices: (B, V, 3); sdf: (B, V); parts: (V,) long.
         finger_mask: (B, 4) finger pads allowed to oppose (``opposition_masks``).
+        pads: :func:`pad_contacts` of these vertices, when the caller has it already.
     """
-    pts, vals = part_deepest(vertices, sdf, parts, (THUMB_PAD,) + FINGER_PADS)  # (B, 5, 3)
+    pts, vals, nrm = pad_contacts(obj, vertices, sdf, parts) if pads is None else pads
     bsz, n_pads = pts.shape[:2]
     with torch.no_grad():
         p0 = pts.detach()
-        nrm = sdf_normals(obj, p0)  # (B, 5, 3) outward
         s = torch.arange(1, int(reach_m / step_m) + 1, dtype=p0.dtype) * step_m  # (S,)
         ray = p0[:, :, None] - s[None, None, :, None] * nrm[:, :, None]  # (B, 5, S, 3)
         inside = (obj.sdf(ray.reshape(bsz, -1, 3)) < 0.0).reshape(bsz, n_pads, -1)
@@ -333,6 +346,7 @@ __all__ = [
     "antipode_term",
     "opposition_masks",
     "opposition_term",
+    "pad_contacts",
     "part_deepest",
     "sdf_normals",
     "sphere_directions",

@@ -296,12 +296,18 @@ def optimise_candidates(
             )
         else:
             fc = fc_np = torch.zeros(bsz)
+        # The pads' deepest vertices and normals, read by both pad terms (once per step).
+        pads = (
+            G.pad_contacts(obj, out.vertices, sdf, out.parts)
+            if cfg.w_oppose > 0 or cfg.w_antipode > 0
+            else None
+        )
         if cfg.w_oppose > 0:
-            oppose, _ = G.opposition_term(obj, out.vertices, sdf, out.parts, finger_mask)
+            oppose, _ = G.opposition_term(obj, out.vertices, sdf, out.parts, finger_mask, pads=pads)
         else:
             oppose = torch.zeros(bsz)
         if cfg.w_antipode > 0:
-            antipode = G.antipode_term(obj, out.vertices, sdf, out.parts, finger_mask)
+            antipode = G.antipode_term(obj, out.vertices, sdf, out.parts, finger_mask, pads=pads)
         else:
             antipode = torch.zeros(bsz)
         if cfg.w_cover > 0 and squeezing:
