@@ -35,7 +35,7 @@ import torch
 from forcegrasp.model.objects.types import GraspObject
 from forcegrasp.model.optimize.config import SynthConfig
 from forcegrasp.model.optimize.optimizer import pose_argument
-from forcegrasp.model.optimize.preshapes import PRESHAPES, hand_frame, preshape_pose
+from forcegrasp.model.optimize.preshapes import PRESHAPES, PreShape, hand_frame, preshape_pose
 from forcegrasp.model.optimize.registration import rigid_to_hand_params
 
 
@@ -213,18 +213,26 @@ def _span_approach(
     return fit[int(near[rng.integers(len(near))])]
 
 
+def _pinch_axis(joints: np.ndarray, ps: PreShape) -> np.ndarray:
+    """(3,) from the thumb tip (the first centre tip) to the mean of the other centre tips of the
+    tip-centred pre-shape ``ps``, in ``joints`` (21, 3) (not normalised)."""
+    if isinstance(ps.centre, str):
+        raise ValueError(f"{ps.name} is centred on the palm: it has no pinch axis")
+    tips = list(ps.centre)
+    return joints[tips[1:]].mean(0) - joints[tips[0]]
+
+
 def _opened_to(layer: Any, grasp_type: str, aperture_m: float) -> tuple[torch.Tensor, np.ndarray]:
     """The start pose (45,) of a tip-centred pre-shape opened so that its thumb tip and the mean
     of its other centre tips are about ``aperture_m`` apart (flexion scale searched on a grid
     from straight to the pre-shape's open scale), and its joints (21, 3)."""
     ps = PRESHAPES[grasp_type]
-    tips = list(ps.centre)
     best: tuple[float, torch.Tensor, np.ndarray] | None = None
     for scale in np.linspace(0.0, ps.open_scale, 11):
         pose = preshape_pose(layer, grasp_type, scale=float(scale))
         with torch.no_grad():
             j = layer(hand_pose=pose_argument(layer, pose[None])).joints[0].double().numpy()
-        gap = abs(float(np.linalg.norm(j[tips[1:]].mean(0) - j[tips[0]])) - aperture_m)
+        gap = abs(float(np.linalg.norm(_pinch_axis(j, ps))) - aperture_m)
         if best is None or gap < best[0]:
             best = (gap, pose, j)
     assert best is not None
@@ -256,7 +264,7 @@ def make_candidates(
         if PRESHAPES[k].centre == "palm":
             a = f_h.copy()
         else:
-            a = joints[k][list(PRESHAPES[k].centre)[1:]].mean(0) - joints[k][16]
+            a = _pinch_axis(joints[k], PRESHAPES[k])
             a = a - (a @ n_h) * n_h
         close_axis[k] = a / np.linalg.norm(a)
     shares = dict(cfg.approach_shares)
@@ -296,7 +304,7 @@ def make_candidates(
         if inset > 0.0:
             # The opened pinch: its own thumb-to-fingers axis, all of it across the width (not
             # only its part across the palm normal), and the palm normal made square to it.
-            a = j[list(ps.centre)[1:]].mean(0) - j[list(ps.centre)[0]]
+            a = _pinch_axis(j, ps)
             a_h = a / np.linalg.norm(a)
             p_h = n_h - (n_h @ a_h) * a_h
             p_h = p_h / np.linalg.norm(p_h)
