@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     bins = ForceBins.fit(
         np.concatenate([s.force for s in samples]), np.concatenate([s.contact for s in samples])
     )
-    model = ForceAwareGenerator(nc)
+    model = ForceAwareGenerator(dataclasses.replace(nc, contact_pool=a.contact_pool))
     if a.logvar_init is not None:
         for v in (model.contact_vae, model.part_vae, model.force_vae):
             if v is not None:
@@ -98,8 +98,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         enc, dec = fv.encode, fv.decode
         fv.encode = lambda f, c, t: enc(f.detach(), c, t)  # type: ignore[method-assign]
         fv.decode = lambda f, c, z: dec(f.detach(), c, z)  # type: ignore[method-assign]
-    if a.contact_pool != "max":
-        model.contact_vae.pool = a.contact_pool  # the network option (cvae.StageCVAE)
     if a.contact_target_scale != 1.0:
         cv, cenc = model.contact_vae, model.contact_vae.encode
         s_t = a.contact_target_scale
