@@ -50,6 +50,31 @@ def pick(samples: Sequence[Any], n: int, per_object: bool, seed: int) -> list[An
     return [s for k in chosen for s in by[k]]
 
 
+def contact_l1(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """The loss's contact L1, ``(1 + 5 c) |c_hat - c|`` averaged over points: ``(..., N)`` -> ``(...)``."""
+    return ((1 + 5 * label) * np.abs(pred - label)).mean(-1)
+
+
+def nearest_stats(draws: np.ndarray, labels: np.ndarray) -> str:
+    """Prior draws judged as samples of a distribution, per object (groups of 4 consecutive
+    samples): ``nearest`` is the mean over draws of the L1 to the nearest of the object's 4 labels
+    (is a draw like some real grasp?), ``cover`` the mean over labels of the L1 to the nearest of the
+    object's draws (is every grasp drawn?). ``mean-map`` gives both for the per-object mean map,
+    the answer of a model that ignores its latent. ``draws (D, n, N)``, ``labels (n, N)``."""
+    near, cover, m_near = [], [], []
+    for j in range(0, labels.shape[0], 4):
+        lab = labels[j : j + 4]
+        dr = draws[:, j : j + 4].reshape(-1, labels.shape[1])
+        d = contact_l1(dr[:, None, :], lab[None, :, :])  # (draws, labels)
+        near.append(d.min(1).mean())
+        cover.append(d.min(0).mean())
+        m_near.append(contact_l1(lab.mean(0)[None], lab).min())
+    return (
+        f"prior nearest {np.mean(near):.4f} cover {np.mean(cover):.4f} "
+        f"(mean-map nearest {np.mean(m_near):.4f}; {draws.shape[0]} draws per sample)"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", nargs="+", default=["data/v2"])
@@ -66,6 +91,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--grad-clip", type=float, default=0.0)
     ap.add_argument("--contact-target-scale", type=float, default=1.0)
     ap.add_argument("--contact-pool", choices=("max", "max+weighted"), default="max")
+    ap.add_argument("--learned-prior", action="store_true", help="GeneratorConfig.learned_prior")
+    ap.add_argument(
+        "--prior-draws", type=int, default=4, help="prior draws per sample (per-object)"
+    )
+    ap.add_argument(
+        "--kl-ramp-steps",
+        type=int,
+        default=0,
+        help="ramp the KL weight over this many steps (0: the recipe's first epoch)",
+    )
     a = ap.parse_args(argv)
 
     import torch
@@ -87,7 +122,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     bins = ForceBins.fit(
         np.concatenate([s.force for s in samples]), np.concatenate([s.contact for s in samples])
     )
-    model = ForceAwareGenerator(dataclasses.replace(nc, contact_pool=a.contact_pool))
+    model = ForceAwareGenerator(
+        dataclasses.replace(nc, contact_pool=a.contact_pool, learned_prior=a.learned_prior)
+    )
     if a.logvar_init is not None:
         for v in (model.contact_vae, model.part_vae, model.force_vae):
             if v is not None:
@@ -137,10 +174,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return f"L1 {l1:.4f} max {mx:.3f} corr {r:.3f}"
 
             acc = float((out.part_logits.argmax(-1) == b["part"]).float()[c > 0.11].mean())
+            near = ""
+            if a.per_object:
+                draws = [prior.contact] + [
+                    model.sample(
+                        b["points"], b["normals"], torch.Generator().manual_seed(s)
+                    ).contact
+                    for s in range(2, 1 + a.prior_draws)
+                ]
+                near = " | " + nearest_stats(torch.stack(draws).numpy(), c.numpy())
             assert out.kl_dims is not None
             kl = out.kl_dims.reshape(n, -1, nc.latent_dim).sum(-1).mean(0).tolist()
             print(f"step {step}: posterior {stats(out.contact)} | prior {stats(prior.contact)} | "
-                  f"part acc {acc:.3f} | KL per stage {[round(k, 2) for k in kl]}", flush=True)  # fmt: skip
+                  f"part acc {acc:.3f} | KL per stage {[round(k, 2) for k in kl]}{near}", flush=True)  # fmt: skip
         model.train()
 
     order_rng = np.random.default_rng(a.seed)
@@ -152,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         i0 = (step % spe) * tc.batch_size
         idx = torch.as_tensor(order[i0 : i0 + tc.batch_size])
         b = {k: v[idx] for k, v in data.items()}
-        kl_w = kl_weight(step, spe, tc.weights)
+        kl_w = kl_weight(step, a.kl_ramp_steps or spe, tc.weights)
         loss, _ = _batch_loss(model, bins, b, cache.take(idx), kl_w, tc.weights)
         opt.zero_grad()
         loss.backward()

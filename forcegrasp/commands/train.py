@@ -36,6 +36,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--stability-weight", type=float, default=None,
         help="weight of the stability loss (paper: 2; the cpu recipes: 0.02)",
     )  # fmt: skip
+    p.add_argument("--kl-end", type=float, default=None, help="final KL weight")
+    p.add_argument(
+        "--kl-ramp-epochs", type=float, default=None,
+        help="epochs over which the KL weight ramps up (default 1: the first epoch)",
+    )  # fmt: skip
+    p.add_argument(
+        "--learned-prior", action="store_true",
+        help="each cVAE stage's prior computed from its condition instead of N(0, I)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--val-fraction", type=float, default=0.1, help="share of samples held out, by object"
@@ -85,12 +94,16 @@ def run(args: argparse.Namespace) -> int:
             "force_loss": args.force_loss,
             "free_bits": args.free_bits,
             "stability": args.stability_weight,
+            "kl_end": args.kl_end,
+            "kl_ramp_epochs": args.kl_ramp_epochs,
         }.items()
         if v is not None
     }
     if weight_changes:
         changes["weights"] = dataclasses.replace(base.weights, **weight_changes)
     cfg = dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+    if args.learned_prior:
+        model_cfg = dataclasses.replace(model_cfg, learned_prior=True)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)

@@ -35,11 +35,15 @@ class StageCVAE(nn.Module):
             max-pool plus the mean weighted by the target's first channel (for the contact
             stage, the features of where the hand touches; one channel in 65 of the encoder's
             input otherwise, which the latent then barely reads).
+        learned_prior: the latent's prior is a diagonal Gaussian computed from the condition
+            alone (object features and earlier maps, max-pooled: ``prior``), as in the cVAE of
+            Sohn et al. (2015), instead of N(0, I). The KL is then taken to it, and inference
+            draws from it. Its head starts at zero, so the prior starts as N(0, I).
     """
 
     def __init__(
         self, feat_dim: int, cond_dim: int, target_dim: int, out_dim: int, latent_dim: int = 16,
-        hidden: int = 128, pool: str = "max",
+        hidden: int = 128, pool: str = "max", learned_prior: bool = False,
     ):  # fmt: skip
         super().__init__()
         if pool not in ("max", "max+weighted"):
@@ -49,6 +53,32 @@ class StageCVAE(nn.Module):
         self.enc_point = _point_mlp(feat_dim + cond_dim + target_dim, hidden, hidden)
         self.enc_head = nn.Linear(hidden, 2 * latent_dim)
         self.dec = _point_mlp(feat_dim + cond_dim + latent_dim, hidden, out_dim)
+        self.prior_point: nn.Sequential | None = None
+        self.prior_head: nn.Linear | None = None
+        if learned_prior:
+            self.prior_point = _point_mlp(feat_dim + cond_dim, hidden, hidden)
+            self.prior_head = nn.Linear(hidden, 2 * latent_dim)
+            nn.init.zeros_(self.prior_head.weight)
+            nn.init.zeros_(self.prior_head.bias)
+
+    def prior(
+        self, feats: torch.Tensor, cond: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The latent's prior given the condition: ``mu, logvar (B, L)`` (zeros: N(0, I))."""
+        if self.prior_point is None or self.prior_head is None:
+            z = feats.new_zeros(feats.shape[0], self.latent_dim)
+            return z, z
+        x = torch.cat([t for t in (feats, cond) if t is not None], -1)
+        mu, logvar = self.prior_head(self.prior_point(x).max(dim=1).values).chunk(2, dim=-1)
+        return mu, logvar.clamp(-10.0, 10.0)
+
+    def draw(
+        self, feats: torch.Tensor, cond: torch.Tensor | None, generator: torch.Generator | None
+    ) -> torch.Tensor:
+        """One latent per row from the prior, ``(B, L)``."""
+        mu, logvar = self.prior(feats, cond)
+        eps = torch.randn(mu.shape, generator=generator, dtype=feats.dtype).to(feats.device)
+        return mu + eps * torch.exp(0.5 * logvar)
 
     def encode(
         self, feats: torch.Tensor, cond: torch.Tensor | None, target: torch.Tensor
@@ -76,9 +106,19 @@ def reparameterise(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
     return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
 
 
-def kl_per_dim(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
-    """KL(q || N(0, I)) per sample and latent dimension, ``(B, L)`` nats."""
-    return -0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp())
+def kl_per_dim(
+    mu: torch.Tensor,
+    logvar: torch.Tensor,
+    prior_mu: torch.Tensor | None = None,
+    prior_logvar: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """KL(q || p) per sample and latent dimension, ``(B, L)`` nats, for diagonal Gaussians
+    ``q = N(mu, exp(logvar))`` and ``p = N(prior_mu, exp(prior_logvar))`` (None: N(0, I))."""
+    if prior_mu is None or prior_logvar is None:
+        return -0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp())
+    return 0.5 * (
+        prior_logvar - logvar + (logvar.exp() + (mu - prior_mu).pow(2)) / prior_logvar.exp() - 1.0
+    )
 
 
 def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:

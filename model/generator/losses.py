@@ -45,6 +45,13 @@ class LossWeights:
     # reads sum_d max(free_bits, KL_d) for each sample, so the encoder may carry up to this much
     # information per dimension at no cost. Against posterior collapse: see ``kl_term``.
     free_bits: float = 0.0
+    # Epochs over which the KL weight ramps from kl_start to kl_end (1: the first epoch). A ramp
+    # over the whole run lets the decoder learn to read its latent before the KL pulls the
+    # posterior to the prior: on the overfit check of 16 samples (4 object-rotations x 4 grasps),
+    # a ramp to 0.005 over all 800 steps gave prior draws nearer to a real grasp of their object
+    # than the per-object mean map (contact L1 0.1885 against 0.2002, median maximum 0.72), where
+    # a ramp over the first epoch left them at the mean's level.
+    kl_ramp_epochs: float = 1.0
 
 
 def kl_term(out: GeneratorOutput, w: LossWeights) -> torch.Tensor:
@@ -64,8 +71,9 @@ def kl_term(out: GeneratorOutput, w: LossWeights) -> torch.Tensor:
 
 
 def kl_weight(step: int, steps_per_epoch: int, w: LossWeights) -> float:
-    """KL weight ramped linearly from ``kl_start`` to ``kl_end`` over the first epoch."""
-    frac = min(1.0, step / max(1, steps_per_epoch))
+    """KL weight ramped linearly from ``kl_start`` to ``kl_end`` over the first
+    ``w.kl_ramp_epochs`` epochs."""
+    frac = min(1.0, step / max(1.0, steps_per_epoch * w.kl_ramp_epochs))
     return w.kl_start + frac * (w.kl_end - w.kl_start)
 
 

@@ -33,6 +33,7 @@ class GeneratorConfig:
     pointnet: PointNet2Config = PointNet2Config()
     force_branch: bool = True  # False: ablation without the force cVAE (no force output)
     contact_pool: str = "max"  # the contact encoder's pooling (``cvae.StageCVAE``)
+    learned_prior: bool = False  # each stage's prior computed from its condition (``cvae``)
 
 
 @dataclass
@@ -71,13 +72,17 @@ class ForceAwareGenerator(nn.Module):
         c = self.config = config or GeneratorConfig()
         d = c.pointnet.out_dim
         self.backbone = PointNet2(c.pointnet)
-        self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden, c.contact_pool)
-        self.part_vae = StageCVAE(d, 1, c.num_parts, c.num_parts, c.latent_dim, c.hidden)
+        lp = c.learned_prior
+        self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden, c.contact_pool, lp)
+        self.part_vae = StageCVAE(
+            d, 1, c.num_parts, c.num_parts, c.latent_dim, c.hidden, learned_prior=lp
+        )
         self.force_vae: StageCVAE | None = None
         if c.force_branch:
             self.force_vae = StageCVAE(
-                d, 1 + c.num_parts, c.num_force_bins, c.num_force_bins, c.latent_dim, c.hidden
-            )
+                d, 1 + c.num_parts, c.num_force_bins, c.num_force_bins, c.latent_dim, c.hidden,
+                learned_prior=lp,
+            )  # fmt: skip
 
     def forward(
         self,
@@ -103,13 +108,16 @@ class ForceAwareGenerator(nn.Module):
         c_logit = self.contact_vae.decode(feats, None, reparameterise(mu1, lv1))
         mu2, lv2 = self.part_vae.encode(feats, c_in, p_in)
         p_logit = self.part_vae.decode(feats, c_in, reparameterise(mu2, lv2))
-        dims = [kl_per_dim(mu1, lv1), kl_per_dim(mu2, lv2)]
+        dims = [
+            kl_per_dim(mu1, lv1, *self.contact_vae.prior(feats, None)),
+            kl_per_dim(mu2, lv2, *self.part_vae.prior(feats, c_in)),
+        ]
         f_logit = None
         if self.force_vae is not None:
             cond3 = torch.cat([c_in, p_in], -1)
             mu3, lv3 = self.force_vae.encode(feats, cond3, force_onehot)
             f_logit = self.force_vae.decode(feats, cond3, reparameterise(mu3, lv3))
-            dims.append(kl_per_dim(mu3, lv3))
+            dims.append(kl_per_dim(mu3, lv3, *self.force_vae.prior(feats, cond3)))
         kl_dims = torch.cat(dims, -1)
         return GeneratorOutput(
             torch.sigmoid(c_logit[..., 0]), p_logit, f_logit, kl_dims.sum(-1), kl_dims
@@ -119,7 +127,8 @@ class ForceAwareGenerator(nn.Module):
     def sample(
         self, points: torch.Tensor, normals: torch.Tensor, generator: torch.Generator | None = None
     ) -> GeneratorOutput:
-        """Inference: draw each stage's latent from N(0, I) and chain the stages.
+        """Inference: draw each stage's latent from its prior (N(0, I), or the learned prior of
+        ``GeneratorConfig.learned_prior``) and chain the stages.
 
         ``points (B, N, 3)``, ``normals (B, N, 3)``; one sample per batch row (repeat rows for more).
         """
@@ -143,19 +152,19 @@ class ForceAwareGenerator(nn.Module):
         return self._chain(feats.expand(n, -1, -1), generator)
 
     def _chain(self, feats: torch.Tensor, generator: torch.Generator | None) -> GeneratorOutput:
-        """The stages on object features ``(B, N, D)``, each latent drawn from N(0, I)."""
-        b, L = feats.shape[0], self.config.latent_dim
-
-        def z() -> torch.Tensor:
-            return torch.randn(b, L, generator=generator, dtype=feats.dtype).to(feats.device)
-
-        contact = torch.sigmoid(self.contact_vae.decode(feats, None, z())[..., 0])
+        """The stages on object features ``(B, N, D)``, each latent drawn from its prior."""
+        b = feats.shape[0]
+        cv = self.contact_vae
+        contact = torch.sigmoid(cv.decode(feats, None, cv.draw(feats, None, generator))[..., 0])
         c_in = contact.unsqueeze(-1)
-        p_logit = self.part_vae.decode(feats, c_in, z())
+        p_logit = self.part_vae.decode(feats, c_in, self.part_vae.draw(feats, c_in, generator))
         f_logit = None
         if self.force_vae is not None:
             p_in = F.one_hot(p_logit.argmax(-1), self.config.num_parts).to(feats.dtype)
-            f_logit = self.force_vae.decode(feats, torch.cat([c_in, p_in], -1), z())
+            cond3 = torch.cat([c_in, p_in], -1)
+            f_logit = self.force_vae.decode(
+                feats, cond3, self.force_vae.draw(feats, cond3, generator)
+            )
         return GeneratorOutput(contact, p_logit, f_logit, torch.zeros(b, dtype=feats.dtype))
 
     @torch.no_grad()
@@ -168,7 +177,7 @@ class ForceAwareGenerator(nn.Module):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """The force stage alone, conditioned on given contact and part maps (e.g. a label's) with
-        its latent drawn from N(0, I): how well the forces are predicted where the contact is known.
+        its latent drawn from its prior: how well the forces are predicted where the contact is known.
 
         ``points, normals (B, N, 3)``, ``contact (B, N)``, ``part (B, N)`` long -> force logits
         ``(B, N, S)``. Raises ``ValueError`` without the force branch.
@@ -176,8 +185,6 @@ class ForceAwareGenerator(nn.Module):
         if self.force_vae is None:
             raise ValueError("this generator has no force branch")
         feats, _ = self.backbone(points, normals)
-        b, L = points.shape[0], self.config.latent_dim
-        z = torch.randn(b, L, generator=generator, dtype=feats.dtype).to(feats.device)
         p_in = F.one_hot(part, self.config.num_parts).to(feats.dtype)
         cond = torch.cat([contact.to(feats.dtype).unsqueeze(-1), p_in], -1)
-        return self.force_vae.decode(feats, cond, z)
+        return self.force_vae.decode(feats, cond, self.force_vae.draw(feats, cond, generator))
