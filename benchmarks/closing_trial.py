@@ -257,6 +257,35 @@ def stage_balance(args) -> int:
     return 0
 
 
+def stage_sheet(args) -> int:
+    """A contact sheet of the grasps of a ``score`` run (``--rows``; ``--only`` objects, at most
+    ``--max`` grasps), each captioned with its scores, seen from the hand's side."""
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.render.draw import contact_sheet
+    from forcegrasp.model.render.scene import GraspScene, contacts_by_proximity
+
+    layer = HandLayer.default()
+    z = np.load(args.grasps)
+    rows = [json.loads(line) for line in open(args.rows)]
+    rows = [r for r in rows if args.only is None or r["object"] in args.only][: args.max]
+    scenes = []
+    for row in rows:
+        obj, out = trial_hand(z, row, layer, args.seed)
+        mh = out.mesh(0)
+        ov, of = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
+        hv = np.asarray(mh.vertices)
+        scenes.append(GraspScene(
+            hand_vertices=hv, hand_faces=np.asarray(mh.faces), object_vertices=ov,
+            object_faces=of, gravity=np.array([0.0, 0.0, -1.0]), hand_parts=np.asarray(mh.parts),
+            contact_points=contacts_by_proximity(hv, ov, of),
+            caption=f"{row['object'][:14]} r{row['rot']}k{row['k']} {row['type'][:8]}\n"
+            f"MJ1s {int(row['hold_1s'])} ({row['hold_cm']:.1f}cm) PyB1s {int(row['stable1s'])} "
+            f"six {row['six']} opp {int(row['opp'])} tray {int(row['tray'])}",
+        ))  # fmt: skip
+    print(contact_sheet(scenes, args.sheet, cols=4))
+    return 0
+
+
 def summary(rows: list[dict], label: str) -> str:
     first = [r for r in rows if r["k"] == 0]
 
@@ -278,7 +307,7 @@ def summary(rows: list[dict], label: str) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("stage", choices=("synth", "score", "balance", "summary"))
+    ap.add_argument("stage", choices=("synth", "score", "balance", "summary", "sheet"))
     ap.add_argument("--grasps", required=True, help="npz of the synthesized grasps")
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
     ap.add_argument("--only", nargs="+", default=None, help="score only these objects")
@@ -289,7 +318,9 @@ def main() -> int:
     ap.add_argument("--cfg", nargs="*", default=[], help="key=value overrides (SynthConfig for "
                     "synth, ClosingConfig for score)")  # fmt: skip
     ap.add_argument("--out", default=None)
-    ap.add_argument("--rows", default=None, help="balance: the JSON lines of a score run")
+    ap.add_argument("--rows", default=None, help="balance, sheet: the JSON lines of a score run")
+    ap.add_argument("--sheet", default=None, help="sheet: the PNG to write")
+    ap.add_argument("--max", type=int, default=12, help="sheet: at most this many grasps")
     args = ap.parse_args()
     import torch
 
@@ -298,6 +329,7 @@ def main() -> int:
         "synth": stage_synth,
         "score": stage_score,
         "balance": stage_balance,
+        "sheet": stage_sheet,
         "summary": stage_summary,
     }
     return stages[args.stage](args)
