@@ -260,3 +260,19 @@ def test_antipode_term_is_near_zero_on_a_pinch_and_measures_a_pad_short_of_the_f
     assert vals["pinch"][0] < 1.0  # the index pad sits by the thumb pad's antipode (cm)
     # Short of the far face: centimetres (the least over both anchors), and a gradient.
     assert vals["short"][0] > vals["pinch"][0] + 1.5 and vals["short"][1] > 0.0
+
+
+def test_antipode_modes_take_one_anchor_each_and_both_take_the_least(pinch):
+    from forcegrasp.model.optimize import grip
+
+    mask = grip.opposition_masks(["precision_pinch"])
+    hand, box = pinch
+    obj = _load(box)
+    v = hand.vertices.detach()
+    sdf = obj.sdf(v)
+    val = {m: float(grip.antipode_term(obj, v, sdf, hand.parts, mask, mode=m)[0]) for m in
+           ("both", "finger", "thumb")}  # fmt: skip
+    assert val["both"] == min(val["finger"], val["thumb"])
+    assert val["finger"] < 1.0  # the index pad sits by the thumb pad's antipode (cm)
+    with pytest.raises(ValueError, match="unknown antipode mode"):
+        grip.antipode_term(obj, v, sdf, hand.parts, mask, mode="palm")

@@ -137,6 +137,9 @@ class SynthConfig:
             ``ho3d_physics_r20``) stable at 35 steps 49.5 % -> 62.0 %, at 1 s
             25.5 % -> 26.5 %, distinction 5.5 % -> 6.0 %, opposition 53.5 % -> 74.0 %, contact
             100 % -> 99.5 %.
+        antipode_mode: which pad the antipode pull moves (``grip.antipode_term``): ``"both"``
+            (the default: a finger pad to the thumb's antipode or the thumb to a finger pad's),
+            ``"finger"`` (finger pads only) or ``"thumb"`` (the thumb only).
         rank_enclosure, rank_gravity_enclosure: added to the ranking score times how far the
             final hand's enclosure (``grip.enclosure``: over all escape directions; over those
             within 60 degrees of gravity) falls short of ``enclosure_margin``.
@@ -216,6 +219,7 @@ class SynthConfig:
     w_cap: float = 100.0
     w_cover: float = 0.0
     w_antipode: float = 3.0
+    antipode_mode: str = "both"
     rank_enclosure: float = 0.0
     rank_gravity_enclosure: float = 0.0
     enclosure_margin: float = 0.2

@@ -145,6 +145,7 @@ def antipode_term(
     reach_m: float = 0.12,
     step_m: float = 0.002,
     pads: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
+    mode: str = "both",
 ) -> torch.Tensor:
     """Pull the thumb pad and a finger pad onto each other's antipodes, (B,) centimetres.
 
@@ -163,7 +164,12 @@ def antipode_term(
         vertices: (B, V, 3); sdf: (B, V); parts: (V,) long.
         finger_mask: (B, 4) finger pads allowed to oppose (``opposition_masks``).
         pads: :func:`pad_contacts` of these vertices, when the caller has it already.
+        mode: ``"both"`` (either pad may anchor), ``"finger"`` (only the thumb anchors: a finger
+            pad is pulled to the thumb's antipode) or ``"thumb"`` (only a finger pad anchors: the
+            thumb is pulled to its antipode).
     """
+    if mode not in ("both", "finger", "thumb"):
+        raise ValueError(f"unknown antipode mode {mode!r}: 'both', 'finger' or 'thumb'")
     pts, vals, nrm = pad_contacts(obj, vertices, sdf, parts) if pads is None else pads
     bsz, n_pads = pts.shape[:2]
     with torch.no_grad():
@@ -181,7 +187,8 @@ def antipode_term(
     to_finger_q = (pts[:, :1] - q[:, 1:]).norm(dim=-1)
     d1 = torch.where(finger_mask & has[:, :1], to_thumb_q, big)
     d2 = torch.where(finger_mask & has[:, 1:], to_finger_q, big)
-    best = torch.minimum(d1, d2).min(dim=1).values
+    pair = {"both": torch.minimum(d1, d2), "finger": d1, "thumb": d2}[mode]
+    best = pair.min(dim=1).values
     return torch.where(best < 1e2, best * 100.0, torch.zeros_like(best))
 
 

@@ -307,7 +307,9 @@ def optimise_candidates(
         else:
             oppose = torch.zeros(bsz)
         if cfg.w_antipode > 0:
-            antipode = G.antipode_term(obj, out.vertices, sdf, out.parts, finger_mask, pads=pads)
+            antipode = G.antipode_term(
+                obj, out.vertices, sdf, out.parts, finger_mask, pads=pads, mode=cfg.antipode_mode
+            )
         else:
             antipode = torch.zeros(bsz)
         if cfg.w_cover > 0 and squeezing:
