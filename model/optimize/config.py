@@ -130,9 +130,9 @@ class SynthConfig:
             pad is pulled to where the ray from the thumb pad along the inward normal leaves the
             object, or the thumb pad to a finger pad's, so that the pads face each other on
             opposite faces. At 3 (the default since 2026-12-15), on 96 grasps of training objects
-            the MuJoCo 1 s hold went from 21.9 % to 29.2 %, PyBullet's 35-step stable rate from
-            53.1 % to 68.8 % and pad opposition from 73 % to 85 %
-            (``benchmarks/results/span_trial``); on HO3D (200 grasps,
+            (set S) the MuJoCo 1 s hold went from 21.9 % to 22.9 %, PyBullet's 35-step stable
+            rate from 53.1 % to 63.5 % and pad opposition from 73 % to 86 %
+            (``benchmarks/results/squeeze_trial_s5``, which corrects the span trial's row); on HO3D (200 grasps,
             ``benchmarks/results/ho3d_physics-antipode_r20`` against the earlier default's
             ``ho3d_physics_r20``) stable at 35 steps 49.5 % -> 62.0 %, at 1 s
             25.5 % -> 26.5 %, distinction 5.5 % -> 6.0 %, opposition 53.5 % -> 74.0 %, contact
