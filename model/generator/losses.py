@@ -49,8 +49,9 @@ class LossWeights:
     # over the whole run lets the decoder learn to read its latent before the KL pulls the
     # posterior to the prior: on the overfit check of 16 samples (4 object-rotations x 4 grasps),
     # a ramp to 0.005 over all 800 steps gave prior draws nearer to a real grasp of their object
-    # than the per-object mean map (contact L1 0.1885 against 0.2002, median maximum 0.72), where
-    # a ramp over the first epoch left them at the mean's level.
+    # than the per-object mean map (contact L1 0.1885 against 0.2002, median maximum 0.72); KL
+    # 0.001 from the first epoch gave 0.1990, no KL 0.2095. On the full data, 10 epochs with the
+    # ramp gave no sharper prior draws (benchmarks/results/generator_ramp_s5).
     kl_ramp_epochs: float = 1.0
 
 
