@@ -41,9 +41,9 @@ def _load(mesh: trimesh.Trimesh, gravity=(0.0, 0.0, -1.0)):
     return load_object(mesh, gravity=gravity)
 
 
-@pytest.fixture(scope="module")
-def pinch(layer):
-    """(hand output, object) with a thin box pressed 1 mm into the thumb and index pads."""
+def _pinch_scene(layer, across_m: float):
+    """(hand output, box mesh): the opened precision pinch with a box ``across_m`` wide across the
+    thumb-index axis, its end faces pressed 1 mm into the thumb and index distal parts."""
     out = layer(hand_pose=pose_argument(layer, preshape_pose(layer, "precision_pinch", 0.5)[None]))
     v = out.vertices[0].detach().double().numpy()
     j = out.joints[0].detach().double().numpy()
@@ -54,7 +54,7 @@ def pinch(layer):
     lo = float(((v[parts == FINGER_DISTAL_PART["thumb"]] - mid) @ a).max())
     hi = float(((v[parts == FINGER_DISTAL_PART["index"]] - mid) @ a).min())
     width = hi - lo + 0.002
-    box = trimesh.creation.box(extents=(width, 0.015, 0.015))
+    box = trimesh.creation.box(extents=(width, across_m, across_m))
     tf = np.eye(4)
     tf[:3, :3] = _frame(a)
     tf[:3, 3] = mid + a * 0.5 * (lo + hi)
@@ -67,6 +67,21 @@ def pinch(layer):
         transl=torch.tensor(-centre[None], dtype=torch.float32),
     )
     return hand, box
+
+
+@pytest.fixture(scope="module")
+def pinch(layer):
+    """A 1.5 cm thin box between the pads (``_pinch_scene``)."""
+    return _pinch_scene(layer, 0.015)
+
+
+@pytest.fixture(scope="module")
+def wide_pinch(layer):
+    """A 6 cm wide box between the pads: the distal vertices nearest the other pad (up to 2.5 cm
+    off the axis in the opened pinch) lie against its end faces. On the thin box the index touches
+    a side face, at exactly 90 degrees to the thumb's end face, so an opposition verdict there
+    rests on rounding."""
+    return _pinch_scene(layer, 0.06)
 
 
 @pytest.fixture(scope="module")
@@ -93,10 +108,10 @@ def tray(layer):
     return hand, trimesh.creation.box(extents=(0.06, 0.06, 0.06))
 
 
-def test_humanlike_sees_pad_opposition_on_a_pinch_and_a_tray_on_the_palm(pinch, tray):
+def test_humanlike_sees_pad_opposition_on_a_pinch_and_a_tray_on_the_palm(wide_pinch, tray):
     from forcegrasp.model.evaluate.humanlike import humanlike_score, shares
 
-    hand, box = pinch
+    hand, box = wide_pinch
     s = humanlike_score(hand.mesh(0), box)
     assert s.pad_opposition and FINGER_DISTAL_PART["index"] in s.opposing_pads
     hand_t, box_t = tray
