@@ -155,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         errs = []
         for j in range(0, n, 4):
             m = c_all[j : j + 4].mean(0)
-            errs += [float(((1 + 5 * c) * np.abs(m - c)).mean()) for c in c_all[j : j + 4]]
+            errs += [float(contact_l1(m, c)) for c in c_all[j : j + 4]]
         print(f"per-object mean map: contact L1 {np.mean(errs):.4f}")
 
     def report(step: int) -> None:

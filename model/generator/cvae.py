@@ -76,9 +76,25 @@ class StageCVAE(nn.Module):
         self, feats: torch.Tensor, cond: torch.Tensor | None, generator: torch.Generator | None
     ) -> torch.Tensor:
         """One latent per row from the prior, ``(B, L)``."""
+        shape = (feats.shape[0], self.latent_dim)
+        eps = torch.randn(shape, generator=generator, dtype=feats.dtype).to(feats.device)
+        if self.prior_head is None:
+            return eps
         mu, logvar = self.prior(feats, cond)
-        eps = torch.randn(mu.shape, generator=generator, dtype=feats.dtype).to(feats.device)
         return mu + eps * torch.exp(0.5 * logvar)
+
+    def kl_dims(
+        self,
+        mu: torch.Tensor,
+        logvar: torch.Tensor,
+        feats: torch.Tensor,
+        cond: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """KL of the posterior ``N(mu, exp(logvar))`` to this stage's prior, ``(B, L)`` nats (the
+        closed form against N(0, I) when the prior is not learned)."""
+        if self.prior_head is None:
+            return kl_per_dim(mu, logvar)
+        return kl_per_dim(mu, logvar, *self.prior(feats, cond))
 
     def encode(
         self, feats: torch.Tensor, cond: torch.Tensor | None, target: torch.Tensor

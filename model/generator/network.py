@@ -20,7 +20,7 @@ from torch import nn
 
 from forcegrasp.model.hand.constants import NUM_PARTS
 
-from .cvae import StageCVAE, kl_per_dim, reparameterise
+from .cvae import StageCVAE, reparameterise
 from .pointnet2 import Grouping, PointNet2, PointNet2Config
 
 
@@ -109,15 +109,15 @@ class ForceAwareGenerator(nn.Module):
         mu2, lv2 = self.part_vae.encode(feats, c_in, p_in)
         p_logit = self.part_vae.decode(feats, c_in, reparameterise(mu2, lv2))
         dims = [
-            kl_per_dim(mu1, lv1, *self.contact_vae.prior(feats, None)),
-            kl_per_dim(mu2, lv2, *self.part_vae.prior(feats, c_in)),
+            self.contact_vae.kl_dims(mu1, lv1, feats, None),
+            self.part_vae.kl_dims(mu2, lv2, feats, c_in),
         ]
         f_logit = None
         if self.force_vae is not None:
             cond3 = torch.cat([c_in, p_in], -1)
             mu3, lv3 = self.force_vae.encode(feats, cond3, force_onehot)
             f_logit = self.force_vae.decode(feats, cond3, reparameterise(mu3, lv3))
-            dims.append(kl_per_dim(mu3, lv3, *self.force_vae.prior(feats, cond3)))
+            dims.append(self.force_vae.kl_dims(mu3, lv3, feats, cond3))
         kl_dims = torch.cat(dims, -1)
         return GeneratorOutput(
             torch.sigmoid(c_logit[..., 0]), p_logit, f_logit, kl_dims.sum(-1), kl_dims
