@@ -157,10 +157,6 @@ def test_built_records_rebuild_to_their_maps_in_a_fresh_process_state(tmp_path: 
             rebuild_sample(bad, verify=True)
 
 
-@pytest.mark.xfail(
-    reason="open defect (2026-12-21): on this session's machine and packages only 26 of 40 committed records rebuild to their build-time map hash (forcegrasp dataset --verify 40); passed in the last CI; the rebuild is not portable; cause not found",
-    strict=False,
-)
 def test_committed_data_rebuilds_10_records_with_their_build_time_hashes() -> None:
     files = sorted((REPO / "data").rglob("shard-*.npz"))
     if not files:
@@ -172,6 +168,63 @@ def test_committed_data_rebuilds_10_records_with_their_build_time_hashes() -> No
     clear_caches()
     for r in picked:
         rebuild_sample(r, verify=True)
+
+
+_HASHES_SCRIPT = """
+import sys
+from forcegrasp.model.data.records import load_shard, maps_hash
+from forcegrasp.model.data.rebuild import record_maps
+for r in load_shard(sys.argv[1])[:6]:
+    print(maps_hash(*record_maps(r)))
+"""
+
+
+def test_map_hashes_do_not_depend_on_the_matrix_kernels_or_the_layer_dtype(
+    tmp_path: Path,
+) -> None:
+    """The rebuild poses the hand in float64, so its hash is the same whichever kernels MKL picks
+    (``MKL_CBWR=COMPATIBLE`` forces another code path; in float32 it changed 3 of 20 hashes) and
+    whatever dtype of layer the caller passes."""
+    import os
+    import subprocess
+    import sys
+
+    import torch
+
+    from forcegrasp.model.data.rebuild import record_maps
+    from forcegrasp.model.hand import HandLayer  # type: ignore[attr-defined]
+
+    shard = sorted((REPO / "data" / "v2").glob("shard-*.npz"))[0]
+    records = load_shard(shard)[:6]
+    here = [maps_hash(*record_maps(r)) for r in records]
+    assert here == [r.maps_hash for r in records]
+    f32 = HandLayer.default(dtype=torch.float32)
+    assert [maps_hash(*record_maps(r, layer=f32)) for r in records] == here
+    env = {**os.environ, "MKL_CBWR": "COMPATIBLE", "OMP_NUM_THREADS": "1"}
+    out = subprocess.run(
+        [sys.executable, "-c", _HASHES_SCRIPT, str(shard)], env=env, capture_output=True,
+        text=True, check=True, cwd=REPO,
+    )  # fmt: skip
+    assert out.stdout.split() == here
+
+
+def test_rehash_moves_a_float32_hashed_shard_to_the_rule_once(tmp_path: Path) -> None:
+    from forcegrasp.model.data.rebuild import rehash_shard
+    from forcegrasp.model.data.records import MAPS_HASH_RULE, read_meta
+
+    src = load_shard(sorted((REPO / "data" / "v2").glob("shard-*.npz"))[0])[:3]
+    good = [r.maps_hash for r in src]
+    for r in src:
+        r.maps_hash = "0" * 16  # as if hashed by another rule
+    save_shard(tmp_path / "s.npz", src, {"note": "kept"})
+    assert rehash_shard(tmp_path / "s.npz", "now") == (3, 3)
+    meta = read_meta(tmp_path / "s.npz")
+    assert meta["maps_hash_rule"] == MAPS_HASH_RULE and meta["note"] == "kept"
+    assert meta["maps_hash_rehashed"]["when"] == "now"
+    back = load_shard(tmp_path / "s.npz")
+    assert [r.maps_hash for r in back] == good
+    assert [r.unit for r in back] == [r.unit for r in src]
+    assert rehash_shard(tmp_path / "s.npz") == (3, 0)  # already on the rule: left alone
 
 
 # ------------------------------------------------------------------------------- build engine

@@ -48,6 +48,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--verify", type=int, default=0, metavar="N",
         help="rebuild N records (spread over the shards) and check their map hashes, then exit",
     )  # fmt: skip
+    p.add_argument(
+        "--rehash", action="store_true",
+        help="recompute the map hash of every packed record hashed by an older rule (a float32 "
+        "pose), rewrite those shards, then exit",
+    )  # fmt: skip
 
 
 def _overrides(items: list[str]) -> dict[str, Any]:
@@ -75,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.verify:
         return _verify(folder, args.verify)
+    if args.rehash:
+        return _rehash(folder)
     names = args.objects or default_object_names(args.shapes, not args.no_ycb, args.first_shape)
     try:
         units = plan_units(
@@ -127,6 +134,23 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     return 1 if report.failed else 0
+
+
+def _rehash(folder: Any) -> int:
+    import datetime
+
+    from forcegrasp.model.data.engine import log_line
+    from forcegrasp.model.data.rebuild import rehash_shard
+
+    when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    shards = folder.shards()
+    total = changed = 0
+    for i, s in enumerate(shards):
+        n, c = rehash_shard(s, when)
+        total, changed = total + n, changed + c
+        log_line(f"[{i + 1}/{len(shards)}] {s.name}: {n} records, {c} hashes changed")
+    print(f"{total} records in {len(shards)} shards; {changed} hashes changed")
+    return 0
 
 
 def _verify(folder: Any, n: int) -> int:

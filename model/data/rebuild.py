@@ -8,19 +8,35 @@ points (``forcegrasp.model.contact.contact_maps``, the maps a v1 sample stored);
 ``maps_hash`` from these same functions, so ``rebuild_sample(..., verify=True)`` catches a rebuild
 that drifted (a changed loader, sampler, hand model or spreading rule).
 
-Caches (per process): the mesh source of each object, the last 64 loaded object-rotations, one hand
-layer. Rebuild records grouped by ``geometry_key`` (``reader`` does) to hit them.
+The recorded hand is always posed in float64 (``float64_layer``), whatever the dtype of the layer
+given. In float32 the posed vertices carry rounding that depends on the machine (MKL picks its
+matrix kernels by CPU: ``MKL_CBWR=COMPATIBLE`` alone changed which of 20 records rebuilt to their
+float32 build-time hash, 13 or 10), and the hash's 1e-4 quantisation of the contact likelihood,
+a ``1 / d`` of those vertices, turns such rounding into a different hash for about a third of the
+records. In float64 that noise is about 1e-12 of a quantisation step.
+
+Caches (per process): the mesh source of each object, the last 64 loaded object-rotations, the
+float64 copy of each hand layer. Rebuild records grouped by ``geometry_key`` (``reader`` does) to
+hit them.
 """
 
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from forcegrasp.model.data.catalog import check_training_name, mesh_source
-from forcegrasp.model.data.records import GraspRecord, maps_hash
+from forcegrasp.model.data.records import (
+    MAPS_HASH_RULE,
+    GraspRecord,
+    load_shard,
+    maps_hash,
+    read_meta,
+    save_shard,
+)
 from forcegrasp.model.data.samples import LabelledSample
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -67,9 +83,32 @@ def record_object(record: GraspRecord) -> GraspObject:
 
 @functools.lru_cache(maxsize=2)
 def _default_layer(name: str | None = None) -> Any:
+    import torch
+
     from forcegrasp.model.hand import HandLayer  # type: ignore[attr-defined]
 
-    return HandLayer.default()
+    return HandLayer.default(dtype=torch.float64)
+
+
+_FLOAT64_LAYERS: dict[int, tuple[Any, Any]] = {}  # id(layer) -> (layer, its float64 copy)
+
+
+def float64_layer(layer: Any) -> Any:
+    """``layer`` itself if it computes in float64, else a float64 copy of it (cached per layer)."""
+    import copy
+
+    import torch
+
+    if getattr(layer, "dtype", torch.float64) == torch.float64:
+        return layer
+    hit = _FLOAT64_LAYERS.get(id(layer))
+    if hit is not None and hit[0] is layer:
+        return hit[1]
+    if len(_FLOAT64_LAYERS) >= 4:
+        _FLOAT64_LAYERS.clear()
+    copied = copy.deepcopy(layer).double()
+    _FLOAT64_LAYERS[id(layer)] = (layer, copied)
+    return copied
 
 
 def hand_layer_for(record: GraspRecord, layer: Any = None) -> Any:
@@ -85,11 +124,12 @@ def hand_layer_for(record: GraspRecord, layer: Any = None) -> Any:
 
 
 def record_hand(record: GraspRecord, layer: Any = None) -> Any:
-    """The recorded hand as a ``HandMesh`` in the object's canonical frame."""
+    """The recorded hand as a ``HandMesh`` in the object's canonical frame, posed in float64 (see
+    the module docstring) from the recorded float32 parameters."""
     import torch
 
-    layer = hand_layer_for(record, layer)
-    p = {k: torch.as_tensor(v, dtype=torch.float32)[None] for k, v in record.hand_params().items()}
+    layer = float64_layer(hand_layer_for(record, layer))
+    p = {k: torch.as_tensor(v, dtype=torch.float64)[None] for k, v in record.hand_params().items()}
     with torch.no_grad():
         out = layer.posed(p["global_orient"], p["hand_pose"], p["betas"], p["transl"])
     return out.mesh(0)
@@ -128,19 +168,47 @@ def rebuild_sample(record: GraspRecord, verify: bool = False, layer: Any = None)
     )
 
 
+def rehash_shard(path: str | Path, when: str = "") -> tuple[int, int]:
+    """Recompute every record's ``maps_hash`` of the shard at ``path`` by ``MAPS_HASH_RULE`` and
+    rewrite the shard (atomically), unless its ``meta`` already names that rule.
+
+    A migration for shards hashed from a float32 pose. Only the hashes and the ``meta`` change: the
+    old rule and ``when`` go under ``meta["maps_hash_rehashed"]``.
+    Returns ``(records, hashes changed)``; ``(n, 0)`` for a shard already on the rule.
+    """
+    path = Path(path)
+    meta = read_meta(path)
+    records = load_shard(path)
+    if meta.get("maps_hash_rule") == MAPS_HASH_RULE:
+        return len(records), 0
+    changed = 0
+    for r in records:
+        h = maps_hash(*record_maps(r))
+        changed += h != r.maps_hash
+        r.maps_hash = h
+    meta.pop("format", None)
+    meta["maps_hash_rehashed"] = {"from_rule": "float32-pose (build time)", "when": when}
+    meta["maps_hash_rule"] = MAPS_HASH_RULE
+    save_shard(path, records, meta)
+    return len(records), changed
+
+
 def clear_caches() -> None:
-    """Drop the per-process caches (objects and mesh sources)."""
+    """Drop the per-process caches (objects, mesh sources, float64 layers)."""
     load_training_object.cache_clear()
     _source.cache_clear()
+    _FLOAT64_LAYERS.clear()
 
 
 __all__ = [
     "RebuildMismatch",
     "clear_caches",
+    "float64_layer",
     "hand_layer_for",
     "load_training_object",
     "rebuild_sample",
     "record_hand",
     "record_maps",
     "record_object",
+    "rehash_shard",
 ]

@@ -25,7 +25,10 @@ origin, gravity along -z):
 - the labelling displacements of the object's centre of mass in the chosen run:
   ``displacement_35_m`` after 35 steps (35 ms), ``displacement_1s_m`` after 1000 steps (1 s, the
   training weight's d), ``max_displacement_m``; ``stable`` (never past 5 cm).
-- ``maps_hash``: ``maps_hash(contact, part, force)`` of the maps rebuilt at build time.
+- ``maps_hash``: ``maps_hash(contact, part, force)`` of the maps rebuilt at build time, by the
+  rule a shard's ``meta["maps_hash_rule"]`` names (``MAPS_HASH_RULE``: the hand posed in float64).
+  Shards without that key were hashed from a float32 pose, which does not rebuild the same on every
+  machine; ``rebuild.rehash_shard`` (``forcegrasp dataset --rehash``) moves them to the rule.
 
 A shard is one compressed ``.npz`` of S records as columns (contacts flattened, with
 ``n_contacts (S,)``), plus ``meta``: a JSON string with ``format`` (``FORMAT``), the synthesizer and
@@ -56,6 +59,8 @@ _HAND_SLICES = {
 # float arithmetic on another machine does not change it.
 _CONTACT_Q = 1e4
 _FORCE_Q = 1e4
+# How ``maps_hash`` is computed from a record (``rebuild.record_maps``): the hand posed in float64.
+MAPS_HASH_RULE = "float64-pose/1"
 
 
 POINT_UNIT_M = 1e-5  # contact points are stored as int16 multiples of 10 um (range +-0.327 m)
@@ -290,6 +295,7 @@ def load_shard(path: str | Path) -> list[GraspRecord]:
 
 __all__ = [
     "FORMAT",
+    "MAPS_HASH_RULE",
     "GraspRecord",
     "load_shard",
     "maps_hash",

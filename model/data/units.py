@@ -147,6 +147,7 @@ def plan_units(
 
 def settings_used(spec: UnitSpec) -> dict[str, Any]:
     """The synthesizer and labelling settings a unit runs with (for a shard's ``meta``)."""
+    from forcegrasp.model.data.records import MAPS_HASH_RULE
     from forcegrasp.model.labelling.types import SearchConfig
     from forcegrasp.model.optimize.config import SynthConfig
 
@@ -157,6 +158,7 @@ def settings_used(spec: UnitSpec) -> dict[str, Any]:
         "search_config": SearchConfig(**spec.search).to_dict(),
         "grasps_per_unit": spec.grasps,
         "code_version": _code_version(),
+        "maps_hash_rule": MAPS_HASH_RULE,
     }
 
 
