@@ -47,6 +47,13 @@ CAPSULE_RADIUS_M = 0.001
 SPREAD_THRESHOLD = 0.11
 """Contact likelihood above which an object point may receive a label force (protocol: 0.11,
 i.e. the hand within about 9 mm of the capsule axis)."""
+SPREAD_FACING_COS = 1e-9
+"""Cosine of the spread's facing test: a point faces a contact when ``n . (-push)`` exceeds it.
+Not 0: a face at right angles to the push (a box's side above a palm under it) must not face it,
+and at exactly 0 rounding decided (MuJoCo's frame of a flat palm contact carries a -3.9e-17
+component with one build and machine, none with another). 1e-9 is far above the rounding of a
+float64 dot of unit vectors and below the cosines that a stored record's float16 push gives a
+face at right angles (1.6e-7 on a die), so no committed record's map changed."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -291,7 +298,7 @@ def spread_forces_detailed(
     part: np.ndarray,
     contacts: Iterable[Any] | Any,
     threshold: float = SPREAD_THRESHOLD,
-    facing_cos: float = 0.0,
+    facing_cos: float = SPREAD_FACING_COS,
     merge_orphans: bool = True,
 ) -> ForceSpread:
     """Spread point-contact normal forces onto the object samples (the paper's ``F_i = N_j/|A_j|``).
@@ -316,7 +323,7 @@ def spread_forces_detailed(
             ``point``, ``frame``, ``normal_force``, ``part`` (``ContactLike``), ``PointContact``s, or
             tuples ``(point (3,), normal_force N, part[, push (3,)])``.
         threshold: contact-likelihood threshold of valid points.
-        facing_cos: cosine threshold of the facing test.
+        facing_cos: cosine threshold of the facing test (``SPREAD_FACING_COS``).
         merge_orphans: see above.
     Returns:
         ``ForceSpread``.
@@ -366,7 +373,7 @@ def spread_forces(
     part: np.ndarray,
     contacts: Iterable[Any] | Any,
     threshold: float = SPREAD_THRESHOLD,
-    facing_cos: float = 0.0,
+    facing_cos: float = SPREAD_FACING_COS,
     merge_orphans: bool = True,
 ) -> np.ndarray:
     """The normal-force map ``F`` (N,) newtons; see ``spread_forces_detailed``."""

@@ -169,6 +169,18 @@ def test_spread_forces_respects_the_threshold_and_the_nearest_label() -> None:
     assert sp.force.sum() == pytest.approx(4.0)
 
 
+@pytest.mark.parametrize("tilt", [0.0, -3.9e-17, 3.9e-17])
+def test_a_face_at_right_angles_to_the_push_gets_no_force_whatever_the_rounding(tilt: float) -> None:
+    """A palm pushes up on a box's bottom face: the side face above it, at right angles to the
+    push, must stay unloaded. At a cosine of 0 that was decided by a rounding-level tilt of the
+    contact frame (MuJoCo gives -3.9e-17 on one machine)."""
+    pts = np.array([[0.0, 0.0, -0.025], [0.0, 0.025, -0.024]])
+    nrm = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # bottom face, side face
+    push = np.array([0.0, tilt, 1.0])
+    sp = spread_forces_detailed(pts, nrm, np.ones(2), np.zeros(2), [(pts[0], 9.81, 0, push)])
+    assert sp.force.tolist() == [pytest.approx(9.81), 0.0]
+
+
 def test_coincident_labels_keep_their_force() -> None:
     pts, nrm = _plate()
     contact = np.ones(len(pts))

@@ -306,10 +306,6 @@ def test_hand_output_of_batch_one_is_accepted() -> None:
     assert a.total_normal_force == pytest.approx(b.total_normal_force, rel=1e-6)
 
 
-@pytest.mark.xfail(
-    reason="open defect (2026-12-21): on this session's machine and packages a few side-face points by the bottom edge carry force; passed in the last CI; cause not found (not numpy, scipy, trimesh, libigl or mujoco versions, not torch.cdist's mode)",
-    strict=False,
-)
 def test_force_map_spreads_the_palm_support_onto_the_bottom_face(palm_label: ForceLabel) -> None:
     sc = crafted.palm_under_box()
     f = palm_label.force_map(sc.obj, sc.hand)
