@@ -262,7 +262,7 @@ def stage_sheet(args) -> int:
     ``--max`` grasps), each captioned with its scores, seen from the hand's side."""
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.render.draw import contact_sheet
-    from forcegrasp.model.render.scene import GraspScene, contacts_by_proximity
+    from forcegrasp.model.render.scene import hand_object_scene
 
     layer = HandLayer.default()
     z = np.load(args.grasps)
@@ -271,14 +271,9 @@ def stage_sheet(args) -> int:
     scenes = []
     for row in rows:
         obj, out = trial_hand(z, row, layer, args.seed)
-        mh = out.mesh(0)
-        ov, of = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
-        hv = np.asarray(mh.vertices)
-        scenes.append(GraspScene(
-            hand_vertices=hv, hand_faces=np.asarray(mh.faces), object_vertices=ov,
-            object_faces=of, gravity=np.array([0.0, 0.0, -1.0]), hand_parts=np.asarray(mh.parts),
-            contact_points=contacts_by_proximity(hv, ov, of),
-            caption=f"{row['object'][:14]} r{row['rot']}k{row['k']} {row['type'][:8]}\n"
+        scenes.append(hand_object_scene(
+            out.mesh(0), obj,
+            f"{row['object'][:14]} r{row['rot']}k{row['k']} {row['type'][:8]}\n"
             f"MJ1s {int(row['hold_1s'])} ({row['hold_cm']:.1f}cm) PyB1s {int(row['stable1s'])} "
             f"six {row['six']} opp {int(row['opp'])} tray {int(row['tray'])}",
         ))  # fmt: skip

@@ -112,16 +112,10 @@ def main() -> int:
             rows.append(row)
             mh = meshes[0]
             if args.sheet:
-                from forcegrasp.model.render.scene import GraspScene, contacts_by_proximity
+                from forcegrasp.model.render.scene import hand_object_scene
 
-                ov, of = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
-                hv = np.asarray(mh.vertices)
-                items.append(GraspScene(
-                    hand_vertices=hv, hand_faces=np.asarray(mh.faces), object_vertices=ov,
-                    object_faces=of, gravity=np.array([0.0, 0.0, -1.0]),
-                    hand_parts=np.asarray(mh.parts),
-                    contact_points=contacts_by_proximity(hv, ov, of),
-                    caption=f"{name} {gtype} {row['disp']:.1f}cm 1s:{int(row['stable_1s'])} "
+                items.append(hand_object_scene(
+                    mh, obj, f"{name} {gtype} {row['disp']:.1f}cm 1s:{int(row['stable_1s'])} "
                     f"six {row['six']} tray {int(h.tray)} opp {int(h.pad_opposition)}",
                 ))  # fmt: skip
             print(json.dumps(row), file=sys.stderr, flush=True)

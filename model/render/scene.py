@@ -174,3 +174,28 @@ def contacts_by_proximity(
     dist, nearest = cKDTree(pts).query(hv)
     behind = ((hv - pts[nearest]) * normals[nearest]).sum(axis=1) < 0
     return hv[(dist <= max_distance_m) | (behind & (dist <= 5 * max_distance_m))]
+
+
+def hand_object_scene(hand: Any, obj: Any, caption: str = "") -> GraspScene:
+    """The scene of a posed hand on an object, in the object's canonical frame (gravity -z), its
+    contacts found by proximity (:func:`contacts_by_proximity`: no map, no forces).
+
+    Args:
+        hand: anything with ``vertices (V, 3)`` metres, ``faces (F, 3)`` and ``parts (V,)``
+            (a ``HandMesh``).
+        obj: anything with a ``mesh`` (a ``GraspObject``).
+        caption: the panel's label.
+    """
+    hv = np.asarray(hand.vertices, dtype=np.float64)
+    ov = np.asarray(obj.mesh.vertices, dtype=np.float64)
+    of = np.asarray(obj.mesh.faces, dtype=np.int64)
+    return GraspScene(
+        hand_vertices=hv,
+        hand_faces=np.asarray(hand.faces, dtype=np.int64),
+        object_vertices=ov,
+        object_faces=of,
+        gravity=np.array([0.0, 0.0, -1.0]),
+        hand_parts=np.asarray(hand.parts, dtype=np.int64),
+        contact_points=contacts_by_proximity(hv, ov, of),
+        caption=caption,
+    )

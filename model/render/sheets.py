@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from forcegrasp.model.render.scene import GraspScene, contacts_by_proximity
+from forcegrasp.model.render.scene import GraspScene, hand_object_scene
 
 SHEET_NAME = "contact_sheet.png"
 
@@ -89,21 +89,7 @@ def benchmark_scenes(
                 betas=t("betas"),
                 transl=t("transl"),
             )
-        hv = out.vertices[0].double().numpy()
-        ov = np.asarray(obj.mesh.vertices, dtype=np.float64)
-        of = np.asarray(obj.mesh.faces, dtype=np.int64)
-        scenes.append(
-            GraspScene(
-                hand_vertices=hv,
-                hand_faces=out.faces.numpy().astype(np.int64),
-                object_vertices=ov,
-                object_faces=of,
-                gravity=np.array([0.0, 0.0, -1.0]),
-                hand_parts=out.parts.numpy().astype(np.int64),
-                contact_points=contacts_by_proximity(hv, ov, of),
-                caption=caption(r),
-            )
-        )
+        scenes.append(hand_object_scene(out.mesh(0), obj, caption(r)))
     return scenes
 
 
