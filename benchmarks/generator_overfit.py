@@ -110,7 +110,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from forcegrasp.model.force_bins import ForceBins
     from forcegrasp.model.generator.losses import kl_weight
     from forcegrasp.model.generator.network import ForceAwareGenerator
-    from forcegrasp.model.generator.train import CONFIGS, GroupingCache, _batch_loss, _keys, _stack
+    from forcegrasp.model.generator.train import (
+        CONFIGS,
+        GroupingCache,
+        _batch_loss,
+        _keys,
+        stack_samples,
+    )
 
     tc, nc = CONFIGS[a.config]
     tc = dataclasses.replace(
@@ -143,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         bb, fwd, grp = model.backbone, model.backbone.forward, model.backbone.grouping
         bb.forward = lambda p, nrm, g=None: fwd(p * a.input_scale, nrm, g)  # type: ignore[method-assign]
         bb.grouping = lambda p: grp(p * a.input_scale)  # type: ignore[method-assign]
-    data = _stack(sel, bins, tc.n_points)
+    data = stack_samples(sel, bins, tc.n_points)
     cache = GroupingCache(model, data["points"], _keys(sel))
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr)
     n = len(sel)

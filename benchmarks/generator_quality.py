@@ -31,6 +31,12 @@ Run: ``python benchmarks/generator_quality.py CHECKPOINT --data data/v2 --out DI
    held-out object (a training object, not a benchmark one) [<= 1 s]: wall time, and the
    process's CPU time (the machine is shared: wall time counts the others' load too).
 
+5. Reconstruction through the posterior (the training pass: the encoder sees the label's maps),
+   on the held-out records and on as many records of training objects: the largest contact
+   likelihood and the contact L1 (weighted ``1 + 5 c``, the training loss's) against the label.
+   A network whose reconstructions of its own training samples stay blurred underfits; one that
+   is sharp there and blurred on held-out objects does not generalise.
+
 A checkpoint without the force branch (``no-force``) gets 1, 3 (force-free keypoints) and 4;
 force errors need predicted forces and are left out.
 """
@@ -65,11 +71,13 @@ def held_out_records(
     seed: int = 0,
     max_geometries: int = 16,
     per_geometry: int = 2,
+    training: bool = False,
 ) -> tuple[list[Any], dict[str, Any], list[str]]:
     """Records of the held-out objects in the v2 shards under ``data``: at most ``per_geometry``
     records of each of at most ``max_geometries`` object-rotations (sorted by geometry key, then
     record key, for a deterministic choice spread over the objects). Returns the records, the
-    search settings of the first shard holding one, and the held-out object names used."""
+    search settings of the first shard holding one, and the held-out object names used.
+    ``training``: records of the other objects (those trained on) instead, chosen the same way."""
     from forcegrasp.model.data.reader import shard_files, split_by_object
     from forcegrasp.model.data.records import FORMAT, load_shard, read_meta, shard_format
 
@@ -86,7 +94,7 @@ def held_out_records(
     search: dict[str, Any] = {}
     for f, records in per_file:
         for r in records:
-            if r.object_label in wanted:
+            if (r.object_label in wanted) != training:
                 by_geom.setdefault(r.geometry_key, []).append(r)
                 if not search:
                     search = dict(read_meta(f).get("search_config") or {})
@@ -333,6 +341,30 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         except NoContactPredicted as e:
             timing = {"object": r.object_label, "batch": b, "failed": str(e)}
 
+    # 5: reconstruction through the posterior, held-out and training records
+    posterior: dict[str, Any] = {}
+    if args.posterior:
+        from forcegrasp.model.generator.train import stack_samples
+
+        trained, _, _ = held_out_records(
+            args.data, held_out, args.val_fraction, args.seed, args.max_geometries,
+            args.per_geometry, training=True,
+        )  # fmt: skip
+        for split, recs in (("held_out", records), ("training", trained)):
+            d = stack_samples([rebuild_sample(r) for r in recs], bins, train_points)
+            with torch.no_grad():
+                out = model(d["points"], d["normals"], d["contact"], d["part"], d["force_onehot"])
+            c, ch = d["contact"], out.contact
+            posterior[split] = {
+                "records": len(recs),
+                "objects": len({r.object_label for r in recs}),
+                "label_max_contact_median": float(c.max(1).values.median()),
+                "max_contact_median": float(ch.max(1).values.median()),
+                "share_max_ge_0.5": float((ch.max(1).values >= 0.5).float().mean()),
+                "contact_l1": float(((1 + 5 * c) * (ch - c).abs()).mean()),
+            }
+        log(f"posterior reconstruction done ({time.perf_counter() - t_start:.0f} s)")
+
     return {
         "checkpoint": str(ckpt),
         "checkpoint_sha256": hashlib.sha256(ckpt.read_bytes()).hexdigest(),
@@ -366,6 +398,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             **{f"sharp_{k}": v for k, v in summarise_sharpness(kp_rows).items()},
         },
         "timing": timing,
+        "posterior": posterior,
         "wall_s": time.perf_counter() - t_start,
         "rows": {
             "sharpness": sharp,
@@ -459,6 +492,24 @@ def to_markdown(res: dict[str, Any]) -> str:
             f"{t['cpu_seconds_per_grasp']:.2f} s per grasp (wall time counts the machine's other "
             "load)."
         )
+    post = res.get("posterior") or {}
+    if post:
+        lines += [
+            "",
+            "## Reconstruction through the posterior (the encoder sees the label's maps)",
+            "",
+            "| records | objects | label max (median) | max contact (median) | max >= 0.5 | "
+            "contact L1 |",
+            "|---|---|---|---|---|---|",
+        ]
+        for k, name in (("training", "training objects"), ("held_out", "held-out objects")):
+            p = post.get(k)
+            if p:
+                lines.append(
+                    f"| {name}: {p['records']} | {p['objects']} | "
+                    f"{_f(p['label_max_contact_median'])} | {_f(p['max_contact_median'])} | "
+                    f"{p['share_max_ge_0.5']:.0%} | {_f(p['contact_l1'], 4)} |"
+                )
     return "\n".join(lines) + "\n"
 
 
@@ -479,6 +530,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--timing-batch", type=int, default=16, help="0: no timing")
     ap.add_argument("--quick", action="store_true", help="8 geometries, 2 relabels, 5 rotations")
     ap.add_argument("--verbose", action="store_true", help="progress on stderr")
+    ap.add_argument(
+        "--posterior", action="store_true",
+        help="also reconstruct held-out and training records through the posterior",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if args.quick:
         args.max_geometries, args.relabel, args.rotations = 8, 2, 5

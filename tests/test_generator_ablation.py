@@ -18,11 +18,11 @@ from forcegrasp.model.generator.losses import generator_loss
 from forcegrasp.model.generator.train import (
     CONFIGS,
     TrainConfig,
-    _stack,
     checkpoint_info,
     load_checkpoint,
     mean_contact_force,
     save_checkpoint,
+    stack_samples,
     train_generator,
 )
 
@@ -30,7 +30,7 @@ NO_FORCE = dataclasses.replace(SMALL, force_branch=False)
 
 
 def _batch(n: int = 2) -> dict[str, torch.Tensor]:
-    return _stack([_sphere_sample(i) for i in range(n)], ForceBins())
+    return stack_samples([_sphere_sample(i) for i in range(n)], ForceBins())
 
 
 def test_no_force_network_has_no_force_weights_and_no_force_output() -> None:

@@ -67,9 +67,16 @@ def test_a_small_run_on_the_seed_data(tmp_path) -> None:
     torch.manual_seed(0)
     ckpt = tmp_path / "g.pt"
     save_checkpoint(ckpt, ForceAwareGenerator(SMALL), ForceBins(), None, 0.3, data=DATA)
-    assert gq.main(_args(ckpt, tmp_path / "out")) == 0
+    assert gq.main([*_args(ckpt, tmp_path / "out"), "--posterior"]) == 0
     res = json.loads((tmp_path / "out" / "generator_quality.json").read_text())
     assert res["held_out_objects"] == [HELD_OUT] and res["held_out_from"] == "checkpoint"
+    # the posterior pass: held-out records are the held-out object's, training ones the others'
+    post = res["posterior"]
+    assert post["held_out"]["records"] == 2 and post["held_out"]["objects"] == 1
+    assert post["training"]["records"] == 2 and post["training"]["objects"] >= 1
+    for p in post.values():
+        assert p["label_max_contact_median"] > 0.5 and 0.0 <= p["max_contact_median"] <= 1.0
+        assert p["contact_l1"] > 0.0
     assert res["geometries"] == 2 and res["records"] == 2
     assert res["sharpness"]["method_points"]["draws"] == 4  # 2 geometries x 2 draws
     given = res["force_error"]["given_label_contact"]
@@ -83,7 +90,7 @@ def test_a_small_run_on_the_seed_data(tmp_path) -> None:
     assert res["ho3d_keypoints"]["samples"] == 2 and res["ho3d_keypoints"]["objects"] == 1
     assert 0.0 <= res["ho3d_keypoints"]["success_rate"] <= 1.0
     md = (tmp_path / "out" / "generator_quality.md").read_text()
-    assert "Sharpness" in md and "label contact given" in md
+    assert "Sharpness" in md and "label contact given" in md and "through the posterior" in md
 
 
 @pytest.mark.slow

@@ -100,9 +100,12 @@ def mean_contact_force(
     return float(f[sel].mean()) if sel.any() else float("nan")
 
 
-def _stack(
+def stack_samples(
     samples: Sequence[LabelledSample], bins: ForceBins, n_points: int | None = None
 ) -> dict[str, torch.Tensor]:
+    """The first ``n_points`` (default: the fewest any sample has) of each sample as a batch:
+    ``points, normals (B, N, 3)``, ``contact, force (B, N)``, ``part (B, N)`` long, ``weight (B,)``
+    and ``force_onehot (B, N, S)`` (``bins.encode`` of the forces)."""
     n = n_points or min(len(s.points) for s in samples)
     if any(len(s.points) < n for s in samples):
         raise ValueError(f"every sample needs at least {n} points")
@@ -234,9 +237,9 @@ def train_generator(
     mean_f = mean_contact_force(samples)
     data_info = _data_info(samples, val_samples)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    data = _stack(samples, bins, cfg.n_points)
+    data = stack_samples(samples, bins, cfg.n_points)
     cache = GroupingCache(model, data["points"], _keys(samples)) if cfg.cache_grouping else None
-    val_data = _stack(val_samples, bins, cfg.n_points) if val_samples else None
+    val_data = stack_samples(val_samples, bins, cfg.n_points) if val_samples else None
     val_cache = (
         GroupingCache(model, val_data["points"], _keys(val_samples))
         if val_data is not None and cfg.cache_grouping
