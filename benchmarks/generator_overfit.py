@@ -39,6 +39,8 @@ def pick(samples: Sequence[Any], n: int, per_object: bool, seed: int) -> list[An
     rng = np.random.default_rng(seed)
     ok = [s for s in samples if s.weight > 0.5 and s.contact.max() > 0.8]
     if not per_object:
+        if len(ok) < n:
+            raise SystemExit(f"only {len(ok)} samples qualify (weight 1, contact > 0.8); --n {n}")
         return [ok[i] for i in rng.choice(len(ok), n, replace=False)]
     by: dict[str, list[Any]] = collections.defaultdict(list)
     for s in samples:
@@ -46,6 +48,11 @@ def pick(samples: Sequence[Any], n: int, per_object: bool, seed: int) -> list[An
     keys = [
         k for k, v in by.items() if sum(s.weight > 0.5 and s.contact.max() > 0.8 for s in v) == 4
     ]
+    if len(keys) < n // 4:
+        raise SystemExit(
+            f"only {len(keys)} object-rotations have four qualifying grasps; --n {n} needs "
+            f"{n // 4}: give more shards to --data"
+        )
     chosen = [keys[i] for i in rng.choice(len(keys), n // 4, replace=False)]
     return [s for k in chosen for s in by[k]]
 

@@ -10,12 +10,12 @@ from forcegrasp.cli import main
 from forcegrasp.model.data.reader import load_training_samples
 from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.generator.losses import generator_loss
-from forcegrasp.model.generator.train import _stack, load_checkpoint
+from forcegrasp.model.generator.train import load_checkpoint, stack_samples
 
 
 def _reconstruction_loss(model: ForceAwareGenerator, bins, samples) -> float:
     """The loss without the KL term on a fixed batch, with fixed latents (seeded draws)."""
-    b = _stack(samples, bins)
+    b = stack_samples(samples, bins)
     torch.manual_seed(123)
     with torch.no_grad():
         out = model(b["points"], b["normals"], b["contact"], b["part"], b["force_onehot"])
