@@ -170,7 +170,9 @@ def test_spread_forces_respects_the_threshold_and_the_nearest_label() -> None:
 
 
 @pytest.mark.parametrize("tilt", [0.0, -3.9e-17, 3.9e-17])
-def test_a_face_at_right_angles_to_the_push_gets_no_force_whatever_the_rounding(tilt: float) -> None:
+def test_a_face_at_right_angles_to_the_push_gets_no_force_whatever_the_rounding(
+    tilt: float,
+) -> None:
     """A palm pushes up on a box's bottom face: the side face above it, at right angles to the
     push, must stay unloaded. At a cosine of 0 that was decided by a rounding-level tilt of the
     contact frame (MuJoCo gives -3.9e-17 on one machine)."""
