@@ -35,6 +35,7 @@ from forcegrasp.model.data.records import (
     load_shard,
     maps_hash,
     read_meta,
+    read_units,
     save_shard,
 )
 from forcegrasp.model.data.samples import LabelledSample
@@ -178,15 +179,14 @@ def rehash_shard(path: str | Path, when: str = "") -> tuple[int, int]:
     """
     path = Path(path)
     meta = read_meta(path)
-    records = load_shard(path)
     if meta.get("maps_hash_rule") == MAPS_HASH_RULE:
-        return len(records), 0
+        return len(read_units(path)), 0
+    records = load_shard(path)
     changed = 0
     for r in records:
         h = maps_hash(*record_maps(r))
         changed += h != r.maps_hash
         r.maps_hash = h
-    meta.pop("format", None)
     meta["maps_hash_rehashed"] = {"from_rule": "float32-pose (build time)", "when": when}
     meta["maps_hash_rule"] = MAPS_HASH_RULE
     save_shard(path, records, meta)
