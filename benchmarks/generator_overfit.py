@@ -28,9 +28,12 @@ import dataclasses
 import json
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import torch
 
 
 def pick(samples: Sequence[Any], n: int, per_object: bool, seed: int) -> list[Any]:
@@ -57,25 +60,22 @@ def pick(samples: Sequence[Any], n: int, per_object: bool, seed: int) -> list[An
     return [s for k in chosen for s in by[k]]
 
 
-def contact_l1(pred: np.ndarray, label: np.ndarray) -> np.ndarray:
-    """The loss's contact L1, ``(1 + 5 c) |c_hat - c|`` averaged over points: ``(..., N)`` -> ``(...)``."""
-    return ((1 + 5 * label) * np.abs(pred - label)).mean(-1)
-
-
-def nearest_stats(draws: np.ndarray, labels: np.ndarray) -> str:
+def nearest_stats(draws: torch.Tensor, labels: torch.Tensor) -> str:
     """Prior draws judged as samples of a distribution, per object (groups of 4 consecutive
     samples): ``nearest`` is the mean over draws of the L1 to the nearest of the object's 4 labels
     (is a draw like some real grasp?), ``cover`` the mean over labels of the L1 to the nearest of the
     object's draws (is every grasp drawn?). ``mean-map`` gives both for the per-object mean map,
     the answer of a model that ignores its latent. ``draws (D, n, N)``, ``labels (n, N)``."""
+    from forcegrasp.model.generator.losses import contact_l1
+
     near, cover, m_near = [], [], []
     for j in range(0, labels.shape[0], 4):
         lab = labels[j : j + 4]
         dr = draws[:, j : j + 4].reshape(-1, labels.shape[1])
         d = contact_l1(dr[:, None, :], lab[None, :, :])  # (draws, labels)
-        near.append(d.min(1).mean())
-        cover.append(d.min(0).mean())
-        m_near.append(contact_l1(lab.mean(0)[None], lab).min())
+        near.append(float(d.min(1).values.mean()))
+        cover.append(float(d.min(0).values.mean()))
+        m_near.append(float(contact_l1(lab.mean(0)[None], lab).min()))
     return (
         f"prior nearest {np.mean(near):.4f} cover {np.mean(cover):.4f} "
         f"(mean-map nearest {np.mean(m_near):.4f}; {draws.shape[0]} draws per sample)"
@@ -115,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(1)
     from forcegrasp.model.data.reader import load_training_samples
     from forcegrasp.model.force_bins import ForceBins
-    from forcegrasp.model.generator.losses import kl_weight
+    from forcegrasp.model.generator.losses import contact_l1, kl_weight
     from forcegrasp.model.generator.network import ForceAwareGenerator
     from forcegrasp.model.generator.train import (
         CONFIGS,
@@ -163,12 +163,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     spe = int(np.ceil(n / tc.batch_size))
     print(f"{n} samples of {len({s.geometry_key for s in sel})} object-rotations, {a.config}, "
           f"weights {dataclasses.asdict(tc.weights)}, lr {tc.lr}")  # fmt: skip
-    c_all = data["contact"].numpy()
+    c_all = data["contact"]
     if a.per_object:
         errs = []
         for j in range(0, n, 4):
             m = c_all[j : j + 4].mean(0)
-            errs += [float(contact_l1(m, c)) for c in c_all[j : j + 4]]
+            errs += contact_l1(m[None], c_all[j : j + 4]).tolist()
         print(f"per-object mean map: contact L1 {np.mean(errs):.4f}")
 
     def report(step: int) -> None:
@@ -181,7 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             c = b["contact"]
 
             def stats(ch: torch.Tensor) -> str:
-                l1 = float(((1 + 5 * c) * (ch - c).abs()).mean())
+                l1 = float(contact_l1(ch, c, tc.weights.contact_boost).mean())
                 mx = float(ch.max(1).values.median())
                 r = float(np.corrcoef(ch.numpy().ravel(), c.numpy().ravel())[0, 1])
                 return f"L1 {l1:.4f} max {mx:.3f} corr {r:.3f}"
@@ -195,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     ).contact
                     for s in range(2, 1 + a.prior_draws)
                 ]
-                near = " | " + nearest_stats(torch.stack(draws).numpy(), c.numpy())
+                near = " | " + nearest_stats(torch.stack(draws), c)
             assert out.kl_dims is not None
             kl = out.kl_dims.reshape(n, -1, nc.latent_dim).sum(-1).mean(0).tolist()
             print(f"step {step}: posterior {stats(out.contact)} | prior {stats(prior.contact)} | "

@@ -344,6 +344,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     # 5: reconstruction through the posterior, held-out and training records
     posterior: dict[str, Any] = {}
     if args.posterior:
+        from forcegrasp.model.generator.losses import contact_l1
         from forcegrasp.model.generator.train import stack_samples
 
         trained, _, _ = held_out_records(
@@ -361,7 +362,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 "label_max_contact_median": float(c.max(1).values.median()),
                 "max_contact_median": float(ch.max(1).values.median()),
                 "share_max_ge_0.5": float((ch.max(1).values >= 0.5).float().mean()),
-                "contact_l1": float(((1 + 5 * c) * (ch - c).abs()).mean()),
+                "contact_l1": float(contact_l1(ch, c).mean()),
             }
         log(f"posterior reconstruction done ({time.perf_counter() - t_start:.0f} s)")
 

@@ -55,6 +55,15 @@ class LossWeights:
     kl_ramp_epochs: float = 1.0
 
 
+def contact_l1(
+    contact_hat: torch.Tensor, contact: torch.Tensor, boost: float = 5.0
+) -> torch.Tensor:
+    """The contact term of L_rec, ``(1 + boost c) |c_hat - c|`` averaged over points:
+    ``(..., N)`` -> ``(...)``. Broadcasts, so ``(D, 1, N)`` draws against ``(1, L, N)`` labels
+    give the ``(D, L)`` table of every draw against every label."""
+    return ((1.0 + boost * contact) * (contact_hat - contact).abs()).mean(-1)
+
+
 def kl_term(out: GeneratorOutput, w: LossWeights) -> torch.Tensor:
     """The KL the loss pays, ``(B,)`` nats: ``out.kl``, or with ``w.free_bits > 0`` the sum over
     latent dimensions of ``max(free_bits, KL_d)``.
@@ -97,7 +106,7 @@ def generator_loss(
     """
     w = w or LossWeights()
     cw = 1.0 + w.contact_boost * contact
-    l_c = (cw * (out.contact - contact).abs()).mean(-1)
+    l_c = contact_l1(out.contact, contact, w.contact_boost)
     l_part = F.cross_entropy(out.part_logits.transpose(1, 2), part, reduction="none").mean(-1)
     rec = l_c + w.part * l_part
     terms = {"contact": float(l_c.detach().mean()), "part": float(l_part.detach().mean())}
