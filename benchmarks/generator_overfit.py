@@ -16,7 +16,8 @@ without sending gradient to PointNet++), ``--input-scale`` (points multiplied be
 ``--logvar-init`` (initial log-variance of every encoder), ``--grad-clip`` (total gradient norm),
 ``--contact-target-scale`` (the contact map multiplied where the contact encoder reads it),
 ``--contact-pool max+weighted`` (the contact encoder adds the contact-weighted mean of its point
-features to its max-pool).
+features to its max-pool), ``--point-xyz-scale`` (the absolute coordinates, times this, beside the
+per-point features).
 Issue 11's findings: ``benchmarks/results/generator_recipe_s3/report.md``.
 """
 
@@ -100,6 +101,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--contact-pool", choices=("max", "max+weighted"), default="max")
     ap.add_argument("--learned-prior", action="store_true", help="GeneratorConfig.learned_prior")
     ap.add_argument(
+        "--point-xyz-scale", type=float, default=None, help="GeneratorConfig.point_xyz_scale"
+    )
+    ap.add_argument(
         "--prior-draws", type=int, default=4, help="prior draws per sample (per-object)"
     )
     ap.add_argument(
@@ -135,6 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     bins = ForceBins.fit(
         np.concatenate([s.force for s in samples]), np.concatenate([s.contact for s in samples])
     )
+    if a.point_xyz_scale is not None:
+        nc = dataclasses.replace(nc, point_xyz_scale=a.point_xyz_scale)
     model = ForceAwareGenerator(
         dataclasses.replace(nc, contact_pool=a.contact_pool, learned_prior=a.learned_prior)
     )

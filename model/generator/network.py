@@ -34,6 +34,16 @@ class GeneratorConfig:
     force_branch: bool = True  # False: ablation without the force cVAE (no force output)
     contact_pool: str = "max"  # the contact encoder's pooling (``cvae.StageCVAE``)
     learned_prior: bool = False  # each stage's prior computed from its condition (``cvae``)
+    # Scale of the absolute point coordinates (metres, centred on the centre of mass) appended to
+    # the per-point features that every encoder and decoder reads; 0 leaves them out (the paper).
+    # PointNet++'s per-point features are built from relative coordinates and normals: two points
+    # of one flat face look alike, so a decoder cannot put a latent's contact on one end of it.
+    point_xyz_scale: float = 0.0
+
+    @property
+    def feat_dim(self) -> int:
+        """Channels of the per-point features the cVAEs read."""
+        return self.pointnet.out_dim + (3 if self.point_xyz_scale > 0 else 0)
 
 
 @dataclass
@@ -70,7 +80,7 @@ class ForceAwareGenerator(nn.Module):
     def __init__(self, config: GeneratorConfig | None = None):
         super().__init__()
         c = self.config = config or GeneratorConfig()
-        d = c.pointnet.out_dim
+        d = c.feat_dim
         self.backbone = PointNet2(c.pointnet)
         lp = c.learned_prior
         self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden, c.contact_pool, lp)
@@ -83,6 +93,16 @@ class ForceAwareGenerator(nn.Module):
                 d, 1 + c.num_parts, c.num_force_bins, c.num_force_bins, c.latent_dim, c.hidden,
                 learned_prior=lp,
             )  # fmt: skip
+
+    def point_features(
+        self, points: torch.Tensor, normals: torch.Tensor, grouping: Grouping | None = None
+    ) -> torch.Tensor:
+        """What the cVAEs read per point, ``(B, N, config.feat_dim)``: PointNet++'s features of
+        ``points, normals (B, N, 3)``, then ``point_xyz_scale * points`` when that is set."""
+        feats, _ = self.backbone(points, normals, grouping)
+        if self.config.point_xyz_scale > 0:
+            feats = torch.cat([feats, self.config.point_xyz_scale * points.to(feats.dtype)], -1)
+        return feats
 
     def forward(
         self,
@@ -101,7 +121,7 @@ class ForceAwareGenerator(nn.Module):
             read without the force branch).
             grouping: ``self.backbone.grouping(points)`` computed beforehand (cached), or None.
         """
-        feats, _ = self.backbone(points, normals, grouping)
+        feats = self.point_features(points, normals, grouping)
         c_in = contact.unsqueeze(-1)
         p_in = F.one_hot(part, self.config.num_parts).to(feats.dtype)
         mu1, lv1 = self.contact_vae.encode(feats, None, c_in)
@@ -132,8 +152,7 @@ class ForceAwareGenerator(nn.Module):
 
         ``points (B, N, 3)``, ``normals (B, N, 3)``; one sample per batch row (repeat rows for more).
         """
-        feats, _ = self.backbone(points, normals)
-        return self._chain(feats, generator)
+        return self._chain(self.point_features(points, normals), generator)
 
     @torch.no_grad()
     def sample_one_object(
@@ -148,7 +167,7 @@ class ForceAwareGenerator(nn.Module):
         and its features shared by the ``n`` rows. Outputs are ``(n, N, ...)``."""
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        feats, _ = self.backbone(points.reshape(1, -1, 3), normals.reshape(1, -1, 3))
+        feats = self.point_features(points.reshape(1, -1, 3), normals.reshape(1, -1, 3))
         return self._chain(feats.expand(n, -1, -1), generator)
 
     def _chain(self, feats: torch.Tensor, generator: torch.Generator | None) -> GeneratorOutput:
@@ -184,7 +203,7 @@ class ForceAwareGenerator(nn.Module):
         """
         if self.force_vae is None:
             raise ValueError("this generator has no force branch")
-        feats, _ = self.backbone(points, normals)
+        feats = self.point_features(points, normals)
         p_in = F.one_hot(part, self.config.num_parts).to(feats.dtype)
         cond = torch.cat([contact.to(feats.dtype).unsqueeze(-1), p_in], -1)
         return self.force_vae.decode(feats, cond, self.force_vae.draw(feats, cond, generator))
