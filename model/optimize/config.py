@@ -256,10 +256,26 @@ class SynthConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
 
 
+CHECKED_CANDIDATES = 24
+
+
 def checked_config() -> SynthConfig:
-    """The configuration of the ``physics-checked`` method: more candidates, re-ranked by the
-    MuJoCo hold test (1 s under the request's gravity, then the six axis directions)."""
-    return SynthConfig(candidates_per_grasp=6, hold_check=True, hold_check_six=True)
+    """The configuration of the ``physics-checked`` method: 24 candidates per grasp, each of them
+    open to the MuJoCo hold test (1 s under the request's gravity, then the six axis directions)
+    until enough have held.
+
+    Why 24 (training objects only, ``benchmarks/results/checked_candidates_trial``; 48 grasps per
+    set, one per object rotation): MuJoCo 1 s holds with 6 / 12 / 24 candidates 56 / 67 / 81 % on
+    set S and 27 / 40 / 65 % on set L; PyBullet 1 s 52 / 62.5 / 62.5 % and 17 / 25 / 35 %. The cost
+    is 1.8-2.5 times the seconds per grasp of 6 candidates, and on S the tray share rises
+    (25 -> 35 %; L 38 % both).
+    """
+    return SynthConfig(
+        candidates_per_grasp=CHECKED_CANDIDATES,
+        hold_check=True,
+        hold_check_six=True,
+        hold_check_max=CHECKED_CANDIDATES,
+    )
 
 
 def enclosure_config() -> SynthConfig:
