@@ -99,3 +99,13 @@ def test_synthesize_refuses_bad_arguments(layer, sphere):
         synthesize(sphere, 1, gravity=(0.0, 0.0, 0.0), layer=layer, config=FAST, progress=False)
     with pytest.raises(ValueError, match="n must"):
         synthesize(sphere, 0, layer=layer, config=FAST, progress=False)
+
+
+def test_checked_config_opens_every_candidate_to_the_hold_test() -> None:
+    from forcegrasp.model.optimize.config import CHECKED_CANDIDATES, checked_config
+
+    c = checked_config()
+    assert c.hold_check and c.hold_check_six
+    assert c.candidates_per_grasp == CHECKED_CANDIDATES
+    # one grasp asked for: the check may try every candidate before it gives up
+    assert c.hold_check_max >= c.candidates_per_grasp
