@@ -187,7 +187,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             c = b["contact"]
 
             def stats(ch: torch.Tensor) -> str:
-                l1 = float(contact_l1(ch, c, tc.weights.contact_boost).mean())
+                l1 = float(contact_l1(ch, c).mean())
                 mx = float(ch.max(1).values.median())
                 r = float(np.corrcoef(ch.numpy().ravel(), c.numpy().ravel())[0, 1])
                 return f"L1 {l1:.4f} max {mx:.3f} corr {r:.3f}"

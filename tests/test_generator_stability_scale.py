@@ -15,7 +15,7 @@ import torch
 from test_generator import _sphere_sample
 
 from forcegrasp.model.force_bins import ForceBins
-from forcegrasp.model.generator.losses import LossWeights, generator_loss
+from forcegrasp.model.generator.losses import LossWeights, contact_l1, generator_loss
 from forcegrasp.model.generator.network import GeneratorOutput
 from forcegrasp.model.generator.train import CONFIGS
 
@@ -36,7 +36,7 @@ def _contact_grads(w: LossWeights) -> tuple[float, float, float]:
     out = GeneratorOutput(c_hat, torch.zeros(2, c.shape[1], 16), logits, torch.zeros(2))
     loss, terms = generator_loss(out, bins, pts, nrm, c, part, f, torch.ones(2), 0.0, w)
     g_all = torch.autograd.grad(loss, c_hat)[0]
-    l_c = ((1 + w.contact_boost * c) * (c_hat - c).abs()).mean(-1).mean()
+    l_c = contact_l1(c_hat, c, w.contact_boost).mean()
     g_c = torch.autograd.grad(l_c, c_hat)[0]
     return terms["stability"], float((g_all - g_c).norm()), float(g_c.norm())
 

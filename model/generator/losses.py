@@ -55,13 +55,18 @@ class LossWeights:
     kl_ramp_epochs: float = 1.0
 
 
+def contact_weights(contact: torch.Tensor, boost: float = 5.0) -> torch.Tensor:
+    """The per-point weights ``1 + boost c`` of the contact and force terms, shape of ``contact``."""
+    return 1.0 + boost * contact
+
+
 def contact_l1(
     contact_hat: torch.Tensor, contact: torch.Tensor, boost: float = 5.0
 ) -> torch.Tensor:
     """The contact term of L_rec, ``(1 + boost c) |c_hat - c|`` averaged over points:
     ``(..., N)`` -> ``(...)``. Broadcasts, so ``(D, 1, N)`` draws against ``(1, L, N)`` labels
     give the ``(D, L)`` table of every draw against every label."""
-    return ((1.0 + boost * contact) * (contact_hat - contact).abs()).mean(-1)
+    return (contact_weights(contact, boost) * (contact_hat - contact).abs()).mean(-1)
 
 
 def kl_term(out: GeneratorOutput, w: LossWeights) -> torch.Tensor:
@@ -105,7 +110,6 @@ def generator_loss(
     sample_weight (B,). Returns the scalar loss and a dict of per-term batch means.
     """
     w = w or LossWeights()
-    cw = 1.0 + w.contact_boost * contact
     l_c = contact_l1(out.contact, contact, w.contact_boost)
     l_part = F.cross_entropy(out.part_logits.transpose(1, 2), part, reduction="none").mean(-1)
     rec = l_c + w.part * l_part
@@ -113,6 +117,7 @@ def generator_loss(
     if out.force_logits is None:  # no force branch: no force term, no stability term
         total = sample_weight * (w.rec * rec + kl_w * kl_term(out, w))
     else:
+        cw = contact_weights(contact, w.contact_boost)
         l_f, l_stab = _force_terms(
             out.force_logits, out.contact, bins, points, normals, force, cw, w
         )
