@@ -58,7 +58,7 @@ def main() -> int:
             synthesize(obj, n, seed=0, layer=layer, progress=False, config=scfg)
             dt = time.perf_counter() - t
             print(
-                f"synthesize n={n} ({n * scfg.candidates_per_grasp} candidates, {scfg.steps} steps): "
+                f"synthesize n={n} ({scfg.pool_size(n)} candidates, {scfg.steps} steps): "
                 f"{dt:.2f} s total, {dt / n:.2f} s per returned grasp"
             )
     _ = np

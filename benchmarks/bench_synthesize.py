@@ -1,7 +1,7 @@
 """Seconds per grasp of the physics-only synthesizer at n = 8, one thread (issue 10's speed goal:
 1.5 s per grasp or less, the MuJoCo hold check included where it is on).
 
-Run: ``python benchmarks/bench_synthesize.py [--n 8] [--repeats 2] [--out FILE.md]``.
+Run: ``python benchmarks/bench_synthesize.py [--n 8] [--repeats 2] [--out FILE.md] [--only NAME ...]``.
 
 A 5 x 7 x 12 cm box (a procedural training-style shape, never a benchmark object), gravity -z,
 seed 0. Configurations: ``v1_config()`` (the first synthesizer), the default (``physics``),
@@ -22,6 +22,10 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--out", default=None, help="also write the table to this markdown file")
+    ap.add_argument(
+        "--only", nargs="+", default=None, metavar="NAME",
+        help="run only these configurations (v1_config, physics, physics-checked, enclosure_config)",
+    )  # fmt: skip
     args = ap.parse_args()
 
     import torch
@@ -46,6 +50,11 @@ def main() -> int:
         f"| configuration | candidates | s per grasp, n = {args.n} ({args.repeats} runs) | stages of the last run (s) |",
         "|---|---|---|---|",
     ]  # fmt: skip
+    if args.only:
+        unknown = [o for o in args.only if not any(k.split()[0] == o for k in configs)]
+        if unknown:
+            ap.error(f"unknown configurations {unknown}; known: {[k.split()[0] for k in configs]}")
+        configs = {k: v for k, v in configs.items() if k.split()[0] in args.only}
     for name, cfg in configs.items():
         per = []
         res = None

@@ -102,10 +102,25 @@ def test_synthesize_refuses_bad_arguments(layer, sphere):
 
 
 def test_checked_config_opens_every_candidate_to_the_hold_test() -> None:
-    from forcegrasp.model.optimize.config import CHECKED_CANDIDATES, checked_config
+    from forcegrasp.model.optimize.config import (
+        CHECKED_CANDIDATES,
+        CHECKED_CANDIDATES_PER_GRASP,
+        checked_config,
+    )
 
     c = checked_config()
     assert c.hold_check and c.hold_check_six
-    assert c.candidates_per_grasp == CHECKED_CANDIDATES
+    assert c.pool_size(1) == CHECKED_CANDIDATES
     # one grasp asked for: the check may try every candidate before it gives up
-    assert c.hold_check_max >= c.candidates_per_grasp
+    assert c.hold_check_max >= c.pool_size(1)
+    # a larger request shares a pool that grows more slowly than n * 24
+    assert c.pool_size(8) == 8 * CHECKED_CANDIDATES_PER_GRASP < 8 * CHECKED_CANDIDATES
+    assert c.hold_check_max * 8 >= c.pool_size(8)
+
+
+def test_synthesize_optimises_the_pool_floor(layer, sphere):
+    cfg = FAST.with_(candidate_pool_min=5)
+    res = synthesize(sphere, 1, layer=layer, config=cfg, progress=False)
+    assert res.candidates == 5 and len(res.grasps) == 1
+    res = synthesize(sphere, 3, layer=layer, config=cfg, progress=False)
+    assert res.candidates == 6 and len(res.grasps) == 3

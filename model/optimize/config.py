@@ -86,6 +86,8 @@ class SynthConfig:
 
     Attributes:
         candidates_per_grasp: candidates generated (and optimised) per returned grasp.
+        candidate_pool_min: the pool holds at least this many candidates in all, whatever ``n``
+            (``pool_size``): a floor for small requests that does not grow with ``n``.
         batch_size: candidates optimised together.
         steps: Adam steps of the contact / penetration / force-closure optimisation.
         lr_rot, lr_transl, lr_pose: Adam learning rates (axis-angle rad, metres, finger rad).
@@ -192,6 +194,7 @@ class SynthConfig:
     """
 
     candidates_per_grasp: int = 4
+    candidate_pool_min: int = 0
     batch_size: int = 64
     steps: int = 200
     lr_rot: float = 1e-2
@@ -255,23 +258,33 @@ class SynthConfig:
     def with_(self, **kw: object) -> SynthConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
 
+    def pool_size(self, n: int) -> int:
+        """Candidates optimised for a request of ``n`` grasps:
+        ``max(n, n * candidates_per_grasp, candidate_pool_min)``."""
+        return max(n, n * self.candidates_per_grasp, self.candidate_pool_min)
+
 
 CHECKED_CANDIDATES = 24
+CHECKED_CANDIDATES_PER_GRASP = 6
 
 
 def checked_config() -> SynthConfig:
-    """The configuration of the ``physics-checked`` method: 24 candidates per grasp, each of them
-    open to the MuJoCo hold test (1 s under the request's gravity, then the six axis directions)
-    until enough have held.
+    """The configuration of the ``physics-checked`` method: a pool of at least 24 candidates
+    (6 per grasp beyond n = 4), each of them open to the MuJoCo hold test (1 s under the request's
+    gravity, then the six axis directions) until enough have held.
 
-    Why 24 (training objects only, ``benchmarks/results/checked_candidates_trial``; 48 grasps per
-    set, one per object rotation): MuJoCo 1 s holds with 6 / 12 / 24 candidates 56 / 67 / 81 % on
-    set S and 27 / 40 / 65 % on set L; PyBullet 1 s 52 / 62.5 / 62.5 % and 17 / 25 / 35 %. The cost
-    is 1.8-2.5 times the seconds per grasp of 6 candidates, and on S the tray share rises
-    (25 -> 35 %; L 38 % both).
+    Why 24 for one grasp (training objects only, ``benchmarks/results/checked_candidates_trial``;
+    48 grasps per set, one per object rotation): MuJoCo 1 s holds with 6 / 12 / 24 candidates
+    56 / 67 / 81 % on set S and 27 / 40 / 65 % on set L; PyBullet 1 s 52 / 62.5 / 62.5 % and
+    17 / 25 / 35 %. The cost is 1.8-2.5 times the seconds per grasp of 6 candidates, and on S the
+    tray share rises (25 -> 35 %; L 38 % both). Why not 24 per grasp for larger requests: at n = 8
+    that is 192 candidates and 7.6-8.1 s per grasp (``synthesize_speed_checked24.md``), against
+    1.5 s per grasp for a pool of 48 (``synthesize_speed_antipode.md``); the ``n`` best of a shared
+    pool are returned, so a larger request still picks from a larger pool.
     """
     return SynthConfig(
-        candidates_per_grasp=CHECKED_CANDIDATES,
+        candidates_per_grasp=CHECKED_CANDIDATES_PER_GRASP,
+        candidate_pool_min=CHECKED_CANDIDATES,
         hold_check=True,
         hold_check_six=True,
         hold_check_max=CHECKED_CANDIDATES,

@@ -2,11 +2,12 @@
 
 For one object (canonical frame, gravity ``g``):
 
-1. Candidates. ``n * candidates_per_grasp`` starts: a grasp-type pre-shape (power wrap, medium wrap,
-   precision pinch, tripod, lateral pinch, spherical; :mod:`.preshapes`), an approach direction biased
-   against gravity (the palm supports the object from below, or from the side-below), a random spin
-   about the approach; the palm (or the fingertips of a pinch) starts just off the surface on the
-   approach line through the centre of mass.
+1. Candidates. ``SynthConfig.pool_size(n)`` starts (``n * candidates_per_grasp``, at least
+   ``candidate_pool_min``): a grasp-type pre-shape (power wrap, medium wrap, precision pinch, tripod,
+   lateral pinch, spherical; :mod:`.preshapes`) chosen from the object's local size, an approach
+   direction from below, the side or above (``approach_shares``; against gravity is one option
+   among several), a spin about the approach; the palm (or the fingertips of a pinch) starts just
+   off the surface on the approach line through the centre of mass.
 2. Optimisation (Adam, batched): attraction of the grasp type's contact parts to the surface (object
    SDF at the hand vertices, per part), penetration (SDF at hand vertices + hand-inside test at object
    points), the force-closure energy with unknown normal forces (:mod:`.force_closure`: the QP is
@@ -486,7 +487,7 @@ def synthesize(
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
-    m = max(n, n * cfg.candidates_per_grasp)
+    m = cfg.pool_size(n)
     cands = make_candidates(obj, layer, m, -g_unit, cfg, rng)
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
