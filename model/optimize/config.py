@@ -180,7 +180,8 @@ class SynthConfig:
         hold_check_six: the hold test also runs the six axis gravity directions (the evaluation's
             six-direction test: say so beside any distinction figure of a method that uses it).
         hold_check_max: at most this many candidates are tested per returned grasp.
-        hold_check_s: simulated seconds of the hold test.
+        hold_check_s: simulated seconds of the hold test under the request's gravity.
+        hold_check_six_s: simulated seconds of each of the six directions (None: ``hold_check_s``).
         hold_check_max_depth_mm: a tested candidate deeper than this (exact depth) ranks after
             the ones within it (the distinction test's limit, 5 mm).
         close: after the optimisation, close every candidate's fingers in MuJoCo
@@ -249,6 +250,7 @@ class SynthConfig:
     hold_check_six: bool = True
     hold_check_max: int = 8
     hold_check_s: float = 1.0
+    hold_check_six_s: float | None = None
     hold_check_max_depth_mm: float = 5.0
     close: bool = False
     close_depth_m: float = 0.003

@@ -65,15 +65,18 @@ def hold_test(
     six: bool = False,
     chunk_steps: int = 100,
     gravity_mps2: float = 9.81,
+    six_duration_s: float | None = None,
 ) -> HoldResult:
     """Hold ``object_mesh`` (canonical frame, CoM at the origin) in the static ``hand`` for
-    ``duration_s`` under ``gravity_unit`` (and the six axis directions when ``six``)."""
+    ``duration_s`` under ``gravity_unit`` (and for ``six_duration_s``, default ``duration_s``,
+    under each of the six axis directions when ``six``)."""
     import time
 
     from forcegrasp.model.labelling.scene import build_scene
     from forcegrasp.model.labelling.simulate import peak_displacements
 
     t0 = time.perf_counter()
+    six_s = duration_s if six_duration_s is None else six_duration_s
     g = np.asarray(gravity_unit, dtype=np.float64)
     g = g / np.linalg.norm(g)
     try:
@@ -86,7 +89,7 @@ def hold_test(
         if six and peak[0] * 100.0 < threshold_cm:
             six_g = gravity_mps2 * np.asarray(SIX, dtype=np.float64)
             peak = np.concatenate(
-                [peak, peak_displacements(sc, six_g, duration_s, threshold_cm, chunk_steps)]
+                [peak, peak_displacements(sc, six_g, six_s, threshold_cm, chunk_steps)]
             )
         else:
             peak = np.concatenate([peak, np.zeros(len(SIX) if six else 0)])

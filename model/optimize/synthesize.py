@@ -396,6 +396,7 @@ def hold_checked_order(
         res = hold_test(
             out.mesh(i), obj.mesh, parts, g_unit, duration_s=cfg.hold_check_s,
             six=cfg.hold_check_six, gravity_mps2=cfg.gravity_mps2,
+            six_duration_s=cfg.hold_check_six_s,
         )  # fmt: skip
         e = recs[i]["energies"]
         e.update(
