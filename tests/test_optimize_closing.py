@@ -228,3 +228,21 @@ def test_a_free_object_carries_the_hand_into_its_final_frame(layer):
     # Pushed by the fingers, the bar moved: the hand's rigid pose in the bar's frame changed.
     moved_mm = float((free.transl - params["transl"]).norm()) * 1000.0
     assert 0.05 < moved_mm < 20.0
+
+
+def test_hold_test_runs_the_six_directions_for_their_own_duration(layer):
+    obj, params, _ = _bar_in_open_hand(layer)
+    hand = _mesh(layer, params)
+    into_palm = -hand_frame(layer).palm_normal.double().numpy()
+    parts = obj.convex_parts()
+    # 10 ms under gravity into the palm: nothing can fall the 2 cm threshold so soon.
+    short = hold_test(hand, obj.mesh, parts, into_palm, duration_s=0.01, six=True)
+    full = hold_test(
+        hand, obj.mesh, parts, into_palm, duration_s=0.01, six=True, six_duration_s=1.0
+    )
+    assert short.held and full.held
+    assert short.displacement_cm == pytest.approx(full.displacement_cm)
+    # The six directions take the request's duration unless given their own: in 1 s the bar
+    # falls off the open palm under some of them.
+    assert short.six_held == 6
+    assert full.six_held < 6
