@@ -17,6 +17,12 @@ Stage ``balance``: for the grasps of a ``score`` run (``--rows``, its JSON lines
 (``labelling.closing.initial_balance``): held and fallen grasps compared, and how well the
 imbalance (|net force| / total normal force) ranks them (AUC).
 
+Stage ``recheck``: for the grasps of a ``score`` run (``--rows``), the MuJoCo hold test again under
+variants of its settings (``--variants``, each ``key=value[,key=value]`` of ``duration``,
+``threshold_cm`` and ``friction``), against the PyBullet 1 s outcome of the same grasps: how many
+hold, and what share of those PyBullet holds too (precision) and of PyBullet's holds the variant
+keeps (recall). The variant ``base`` is the check as the ranking runs it.
+
 Run (from the repository root, ``PYTHONPATH=$PWD``):
     python benchmarks/closing_trial.py synth --grasps G.npz
     python benchmarks/closing_trial.py score --grasps G.npz --out before.jsonl
@@ -257,6 +263,61 @@ def stage_balance(args) -> int:
     return 0
 
 
+def _variant(text: str) -> dict:
+    out: dict = {}
+    for item in filter(None, text.split(",")):
+        k, _, v = item.partition("=")
+        if k not in ("duration", "threshold_cm", "friction"):
+            raise SystemExit(
+                f"recheck: unknown variant key {k!r} (duration, threshold_cm, friction)"
+            )
+        out[k] = float(v)
+    return out
+
+
+def stage_recheck(args) -> int:
+    from dataclasses import replace
+
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.labelling.scene import hold_test_params
+    from forcegrasp.model.optimize.hold_check import hold_test
+
+    layer = HandLayer.default()
+    z = np.load(args.grasps)
+    rows = [json.loads(line) for line in open(args.rows)]
+    variants = {"base": {}} | {v: _variant(v) for v in args.variants}
+    base = hold_test_params()
+    out = []
+    for row in rows:
+        obj, hand = trial_hand(z, row, layer, args.seed)
+        parts = [p for p in obj.convex_parts() if len(p.vertices) >= 4]
+        rec = {"object": row["object"], "rot": row["rot"], "k": row["k"], "pyb1s": row["stable1s"]}
+        for name, v in variants.items():
+            fr = v.get("friction")
+            params = (
+                base if fr is None else replace(base, friction=(fr,) + tuple(base.friction[1:]))
+            )
+            r = hold_test(
+                hand.mesh(0), obj.mesh, parts, np.array([0.0, 0.0, -1.0]),
+                duration_s=v.get("duration", 1.0), threshold_cm=v.get("threshold_cm", 2.0),
+                params=params,
+            )  # fmt: skip
+            rec[name] = bool(r.held)
+        out.append(rec)
+        print(json.dumps(rec), file=sys.stderr, flush=True)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.writelines(json.dumps(r) + "\n" for r in out)
+    pos = sum(r["pyb1s"] for r in out)
+    print(f"{len(out)} grasps, {pos} hold 1 s in PyBullet")
+    print("| variant | held (MuJoCo) | precision | recall |\n|---|---|---|---|")
+    for name in variants:
+        held = [r for r in out if r[name]]
+        tp = sum(r["pyb1s"] for r in held)
+        print(f"| {name} | {len(held)} | {tp / max(1, len(held)):.2f} | {tp / max(1, pos):.2f} |")
+    return 0
+
+
 def stage_sheet(args) -> int:
     """A contact sheet of the grasps of a ``score`` run (``--rows``; ``--only`` objects, at most
     ``--max`` grasps), each captioned with its scores, seen from the hand's side."""
@@ -302,7 +363,7 @@ def summary(rows: list[dict], label: str) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("stage", choices=("synth", "score", "balance", "summary", "sheet"))
+    ap.add_argument("stage", choices=("synth", "score", "balance", "summary", "sheet", "recheck"))
     ap.add_argument("--grasps", required=True, help="npz of the synthesized grasps")
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
     ap.add_argument("--only", nargs="+", default=None, help="score only these objects")
@@ -316,6 +377,8 @@ def main() -> int:
     ap.add_argument("--rows", default=None, help="balance, sheet: the JSON lines of a score run")
     ap.add_argument("--sheet", default=None, help="sheet: the PNG to write")
     ap.add_argument("--max", type=int, default=12, help="sheet: at most this many grasps")
+    ap.add_argument("--variants", nargs="*", default=[], help="recheck: hold-test variants, "
+                    "each key=value[,key=value] of duration, threshold_cm, friction")  # fmt: skip
     args = ap.parse_args()
     import torch
 
@@ -326,6 +389,7 @@ def main() -> int:
         "balance": stage_balance,
         "sheet": stage_sheet,
         "summary": stage_summary,
+        "recheck": stage_recheck,
     }
     return stages[args.stage](args)
 

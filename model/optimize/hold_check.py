@@ -66,10 +66,12 @@ def hold_test(
     chunk_steps: int = 100,
     gravity_mps2: float = 9.81,
     six_duration_s: float | None = None,
+    params=None,
 ) -> HoldResult:
     """Hold ``object_mesh`` (canonical frame, CoM at the origin) in the static ``hand`` for
     ``duration_s`` under ``gravity_unit`` (and for ``six_duration_s``, default ``duration_s``,
-    under each of the six axis directions when ``six``)."""
+    under each of the six axis directions when ``six``). ``params``: the scene's
+    ``labelling.scene.PhysicsParams`` (default ``check_physics()``, the evaluation's settings)."""
     import time
 
     from forcegrasp.model.labelling.scene import build_scene
@@ -80,7 +82,9 @@ def hold_test(
     g = np.asarray(gravity_unit, dtype=np.float64)
     g = g / np.linalg.norm(g)
     try:
-        sc = build_scene(hand, object_mesh, object_parts, gravity_mps2 * g, check_physics())
+        sc = build_scene(
+            hand, object_mesh, object_parts, gravity_mps2 * g, params or check_physics()
+        )
     except (ValueError, RuntimeError) as e:
         return HoldResult(False, float("inf"), seconds=time.perf_counter() - t0, reason=str(e))
     # The request's direction first; the six only if it held.
