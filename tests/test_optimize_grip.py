@@ -222,6 +222,12 @@ def test_hold_check_rejects_a_grasp_that_falls_and_reranks(tray, layer):
     order = hold_checked_order(obj, both, recs, [0, 1], 1, down, cfg)
     assert order == [1, 0]
     assert recs[1]["energies"]["hold_held"] == 1.0 and recs[0]["energies"]["hold_held"] == 0.0
+    assert recs[1]["energies"]["hold_long_held"] == -1.0  # not asked for
+    # The longer hold runs only for a hand that held.
+    order = hold_checked_order(obj, both, recs, [0, 1], 1, down, cfg.with_(hold_check_long_s=2.0))
+    assert order == [1, 0]
+    assert recs[1]["energies"]["hold_long_held"] in (0.0, 1.0)
+    assert recs[0]["energies"]["hold_long_held"] == 0.0  # fell in the first second
 
 
 def test_candidates_come_from_every_side_and_fit_the_local_size(layer):

@@ -182,6 +182,11 @@ class SynthConfig:
         hold_check_max: at most this many candidates are tested per returned grasp.
         hold_check_s: simulated seconds of the hold test under the request's gravity.
         hold_check_six_s: simulated seconds of each of the six directions (None: ``hold_check_s``).
+        hold_check_long_s: when set, a candidate that held under the request's gravity is held
+            again, from the start, this many seconds: at the same count of the six directions one
+            that stays ranks first, and only one that stays ends the search. MuJoCo's 1 s hold is
+            more lenient than PyBullet's (``benchmarks/results/hold_duration_trial``): a longer
+            hold tells slow slides apart.
         hold_check_max_depth_mm: a tested candidate deeper than this (exact depth) ranks after
             the ones within it (the distinction test's limit, 5 mm).
         close: after the optimisation, close every candidate's fingers in MuJoCo
@@ -251,6 +256,7 @@ class SynthConfig:
     hold_check_max: int = 8
     hold_check_s: float = 1.0
     hold_check_six_s: float | None = None
+    hold_check_long_s: float | None = None
     hold_check_max_depth_mm: float = 5.0
     close: bool = False
     close_depth_m: float = 0.003

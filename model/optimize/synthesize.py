@@ -380,11 +380,13 @@ def hold_checked_order(
     """Re-rank candidates (given best first by score) by a MuJoCo hold test (:mod:`.hold_check`).
 
     Candidates are tested in score order, at most ``hold_check_max`` per returned grasp, stopping
-    once ``n`` have held under the request's gravity (and all six axis directions when
-    ``hold_check_six``) without a hand vertex deeper than ``hold_check_max_depth_mm`` (the
-    distinction test's 5 mm). Tested ones come first: held before not held, within that depth
-    before deeper, then more of the six directions held, then the score; untested ones follow in score order. Each record's energies
-    get ``hold_held``, ``hold_disp_cm``, ``hold_six_held`` (-1 untested) and ``hold_check_s``.
+    once ``n`` have held under the request's gravity (also for ``hold_check_long_s`` when that is
+    set, and in all six axis directions when ``hold_check_six``) without a hand vertex deeper than
+    ``hold_check_max_depth_mm`` (the distinction test's 5 mm). Tested ones come first: held before
+    not held, within that depth before deeper, then more of the six directions held, then held
+    the longer time before not, then the score; untested ones follow in score order. Each
+    record's energies get ``hold_held``, ``hold_disp_cm``, ``hold_six_held`` (-1 untested),
+    ``hold_long_held`` (-1 untested or not asked for) and ``hold_check_s``.
     """
     from forcegrasp.model.optimize.hold_check import hold_test
 
@@ -398,18 +400,32 @@ def hold_checked_order(
             six=cfg.hold_check_six, gravity_mps2=cfg.gravity_mps2,
             six_duration_s=cfg.hold_check_six_s,
         )  # fmt: skip
+        long_held, long_s = res.held, 0.0
+        if res.held and cfg.hold_check_long_s is not None:
+            long = hold_test(
+                out.mesh(i), obj.mesh, parts, g_unit, duration_s=cfg.hold_check_long_s,
+                gravity_mps2=cfg.gravity_mps2,
+            )  # fmt: skip
+            long_held, long_s = long.held, long.seconds
         e = recs[i]["energies"]
         e.update(
             hold_held=float(res.held),
             hold_disp_cm=float(min(res.displacement_cm, 1e3)),
             hold_six_held=float(res.six_held if res.six_run else (0 if cfg.hold_check_six else -1)),
-            hold_check_s=float(res.seconds),
+            hold_long_held=float(long_held) if cfg.hold_check_long_s is not None else -1.0,
+            hold_check_s=float(res.seconds + long_s),
         )
         # Deeper than the distinction test allows (5 mm): it cannot count as held there.
         deep = e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
-        key = (0.0 if res.held else 1.0, float(deep), -float(res.six_held), e["score"])
+        key = (
+            0.0 if res.held else 1.0, float(deep), -float(res.six_held), float(not long_held),
+            e["score"],
+        )  # fmt: skip
         tested.append((key, i))
-        if res.held and not deep and (not cfg.hold_check_six or res.six_held == 6):
+        if (
+            res.held and long_held and not deep
+            and (not cfg.hold_check_six or res.six_held == 6)
+        ):  # fmt: skip
             good += 1
             if good >= n:
                 break
@@ -417,8 +433,9 @@ def hold_checked_order(
     for i in order:
         if i not in done:
             recs[i]["energies"].update(
-                hold_held=0.0, hold_disp_cm=float("nan"), hold_six_held=-1.0, hold_check_s=0.0
-            )
+                hold_held=0.0, hold_disp_cm=float("nan"), hold_six_held=-1.0,
+                hold_long_held=-1.0, hold_check_s=0.0,
+            )  # fmt: skip
     return [i for _, i in sorted(tested)] + [i for i in order if i not in done]
 
 
