@@ -287,8 +287,8 @@ def checked_config() -> SynthConfig:
     17 / 25 / 35 %. The cost is 1.8-2.5 times the seconds per grasp of 6 candidates, and on S the
     tray share rises (25 -> 35 %; L 38 % both). Why not 24 per grasp for larger requests: at n = 8
     that is 192 candidates and 7.6-8.1 s per grasp (``synthesize_speed_checked24.md``), against
-    1.5 s per grasp for a pool of 48 (``synthesize_speed_antipode.md``); the ``n`` best of a shared
-    pool are returned, so a larger request still picks from a larger pool.
+    2.35-2.71 s for the shared pool of 48 (``synthesize_speed_pool.md``). The ``n`` best of the
+    pool are returned: at n > 1 each grasp is picked from 6 candidates on average.
     """
     return SynthConfig(
         candidates_per_grasp=CHECKED_CANDIDATES_PER_GRASP,
