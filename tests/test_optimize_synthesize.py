@@ -124,3 +124,24 @@ def test_synthesize_optimises_the_pool_floor(layer, sphere):
     assert res.candidates == 5 and len(res.grasps) == 1
     res = synthesize(sphere, 3, layer=layer, config=cfg, progress=False)
     assert res.candidates == 6 and len(res.grasps) == 3
+
+
+def test_hold_check_rounds_add_pools_until_enough_hold(layer, sphere):
+    # A depth limit of 0 mm counts no candidate as held, so every round allowed is run.
+    cfg = FAST.with_(hold_check=True, hold_check_six=False, hold_check_max_depth_mm=0.0)
+    one = synthesize(sphere, 1, layer=layer, config=cfg, progress=False)
+    three = synthesize(
+        sphere, 1, layer=layer, config=cfg.with_(hold_check_rounds=3), progress=False
+    )
+    assert one.candidates == cfg.pool_size(1) and three.candidates == 3 * cfg.pool_size(1)
+    assert three.timings["retry_s"] > 0.0 and one.timings["retry_s"] == 0.0
+    best = three.grasps[0].energies
+    assert best["hold_tested"] == 1.0
+    # The first round is the same pool as without retries; the winner is the best of all rounds.
+    first = one.grasps[0].energies
+    from forcegrasp.model.optimize.synthesize import hold_key
+
+    assert hold_key(best, cfg) <= hold_key(first, cfg)
+    seen: list[float] = []
+    synthesize(sphere, 1, layer=layer, config=cfg.with_(hold_check_rounds=2), progress=seen.append)
+    assert seen[-1] == 1.0 and all(a <= b for a, b in zip(seen, seen[1:], strict=False))

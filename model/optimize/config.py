@@ -189,6 +189,9 @@ class SynthConfig:
             hold tells slow slides apart.
         hold_check_max_depth_mm: a tested candidate deeper than this (exact depth) ranks after
             the ones within it (the distinction test's limit, 5 mm).
+        hold_check_rounds: at most this many pools: while fewer than ``n`` candidates of the
+            pools so far held under the request's gravity (within that depth), a fresh pool of
+            ``pool_size(n)`` is optimised and checked, and the ranking runs over all of them.
         close: after the optimisation, close every candidate's fingers in MuJoCo
             (``optimize.closing.close_hand``) before the ranking. Off: measured on 96 grasps of
             training objects it took the MuJoCo 1 s hold from 21.9 % to 20.8 % and the PyBullet
@@ -258,6 +261,7 @@ class SynthConfig:
     hold_check_six_s: float | None = None
     hold_check_long_s: float | None = None
     hold_check_max_depth_mm: float = 5.0
+    hold_check_rounds: int = 1
     close: bool = False
     close_depth_m: float = 0.003
     close_cap_depth_m: float | None = None

@@ -351,6 +351,17 @@ def optimise_candidates(
 # ------------------------------------------------------------------------------------ ranking
 
 
+def posed_hands(layer: Any, params: dict[str, torch.Tensor]) -> HandOutput:
+    """The hands of candidate parameters (``global_orient`` (M, 3), ``hand_pose`` (M, P),
+    ``transl`` (M, 3)), without gradients."""
+    with torch.no_grad():
+        return layer(
+            global_orient=params["global_orient"],
+            hand_pose=pose_argument(layer, params["hand_pose"]),
+            transl=params["transl"],
+        )
+
+
 def evaluate_candidates(
     obj: GraspObject,
     layer: Any,
@@ -359,12 +370,7 @@ def evaluate_candidates(
     cfg: SynthConfig,
 ) -> tuple[HandOutput, list[dict[str, Any]]]:
     """Final hand, per candidate: energies and the QP part forces (maps: ``assess.add_maps``)."""
-    with torch.no_grad():
-        out = layer(
-            global_orient=params["global_orient"],
-            hand_pose=pose_argument(layer, params["hand_pose"]),
-            transl=params["transl"],
-        )
+    out = posed_hands(layer, params)
     return out, assess_hands(obj, out, g_unit, cfg, maps=False)
 
 
@@ -385,8 +391,9 @@ def hold_checked_order(
     ``hold_check_max_depth_mm`` (the distinction test's 5 mm). Tested ones come first: held before
     not held, within that depth before deeper, then more of the six directions held, then held
     the longer time before not, then the score; untested ones follow in score order. Each
-    record's energies get ``hold_held``, ``hold_disp_cm``, ``hold_six_held`` (-1 untested),
-    ``hold_long_held`` (-1 untested or not asked for) and ``hold_check_s``.
+    record's energies get ``hold_tested`` (1 or 0), ``hold_held``, ``hold_disp_cm``,
+    ``hold_six_held`` (-1 untested), ``hold_long_held`` (-1 untested or not asked for) and
+    ``hold_check_s``.
     """
     from forcegrasp.model.optimize.hold_check import hold_test
 
@@ -415,13 +422,10 @@ def hold_checked_order(
             hold_long_held=float(long_held) if cfg.hold_check_long_s is not None else -1.0,
             hold_check_s=float(res.seconds + long_s),
         )
+        e["hold_tested"] = 1.0
         # Deeper than the distinction test allows (5 mm): it cannot count as held there.
         deep = e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
-        key = (
-            0.0 if res.held else 1.0, float(deep), -float(res.six_held), float(not long_held),
-            e["score"],
-        )  # fmt: skip
-        tested.append((key, i))
+        tested.append((hold_key(e, cfg), i))
         if (
             res.held and long_held and not deep
             and (not cfg.hold_check_six or res.six_held == 6)
@@ -434,9 +438,91 @@ def hold_checked_order(
         if i not in done:
             recs[i]["energies"].update(
                 hold_held=0.0, hold_disp_cm=float("nan"), hold_six_held=-1.0,
-                hold_long_held=-1.0, hold_check_s=0.0,
+                hold_long_held=-1.0, hold_check_s=0.0, hold_tested=0.0,
             )  # fmt: skip
     return [i for _, i in sorted(tested)] + [i for i in order if i not in done]
+
+
+def hold_key(e: dict[str, float], cfg: SynthConfig) -> tuple[float, ...]:
+    """The hold check's ranking key of a tested candidate's energies (smaller first): held, within
+    the depth limit, more of the six directions, held the longer time, then the score."""
+    deep = e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
+    return (
+        0.0 if e["hold_held"] else 1.0, float(deep), -float(max(e["hold_six_held"], 0.0)),
+        float(e["hold_long_held"] == 0.0 or not e["hold_held"]), e["score"],
+    )  # fmt: skip
+
+
+def _held_count(recs: list[dict[str, Any]], cfg: SynthConfig) -> int:
+    """Candidates that held under the request's gravity within the depth limit."""
+    return sum(
+        bool(r["energies"]["hold_held"])
+        and r["energies"]["max_depth_mm"] < cfg.hold_check_max_depth_mm
+        for r in recs
+    )
+
+
+def merged_hold_order(recs: list[dict[str, Any]], cfg: SynthConfig) -> list[int]:
+    """The order over candidates of several checked rounds: tested ones by ``hold_key``, then the
+    untested ones by score (as ``hold_checked_order`` orders one round)."""
+    tested = [i for i, r in enumerate(recs) if r["energies"]["hold_tested"]]
+    rest = [i for i, r in enumerate(recs) if not r["energies"]["hold_tested"]]
+    return sorted(tested, key=lambda i: (hold_key(recs[i]["energies"], cfg), i)) + sorted(
+        rest, key=lambda i: (recs[i]["energies"]["score"], i)
+    )
+
+
+def _optimise_pool(
+    obj: GraspObject,
+    layer: Any,
+    cands: list[Candidate],
+    g_unit: np.ndarray,
+    cfg: SynthConfig,
+    obj_pts: torch.Tensor,
+    obj_nrm: torch.Tensor,
+    on_step: Callable[[float], None] | None,
+    bar: bool,
+) -> tuple[dict[str, torch.Tensor], float]:
+    """Optimise ``cands`` in batches of ``cfg.batch_size`` (then close the hands when
+    ``cfg.close``). ``on_step`` gets the share of the pool done; ``bar``: a tqdm bar on stderr.
+    Returns the parameters (each (M, ...)) and the closing's seconds."""
+    import time
+
+    from tqdm import tqdm
+
+    chunks = [cands[i : i + cfg.batch_size] for i in range(0, len(cands), cfg.batch_size)]
+    params_all: list[dict[str, torch.Tensor]] = []
+    for ci, chunk in enumerate(
+        tqdm(chunks, desc="synthesize", unit="batch", disable=not bar or len(chunks) < 2,
+             file=sys.stderr)
+    ):  # fmt: skip
+        step = None
+        if on_step is not None:
+
+            def step(s: float, ci: int = ci, f: Callable[[float], None] = on_step) -> None:
+                f((ci + s) / len(chunks))
+
+        params_all.append(
+            optimise_candidates(obj, layer, chunk, g_unit, cfg, obj_pts, obj_nrm, on_step=step)
+        )
+    params = {k: torch.cat([p[k] for p in params_all]) for k in params_all[0]}
+    if not cfg.close:
+        return params, 0.0
+    t = time.perf_counter()
+    from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
+
+    closed = close_hand(
+        params,
+        obj,
+        layer,
+        ClosingConfig(
+            target_depth_m=cfg.close_depth_m,
+            cap_depth_m=cfg.close_cap_depth_m,
+            fingers=cfg.close_fingers,
+        ),
+    )
+    params = {k: closed.params()[k] for k in ("global_orient", "transl", "hand_pose")}
+    return params, time.perf_counter() - t
 
 
 def _keypoints(
@@ -509,68 +595,53 @@ def synthesize(
     cands = make_candidates(obj, layer, m, -g_unit, cfg, rng)
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
-    chunks = [cands[i : i + cfg.batch_size] for i in range(0, m, cfg.batch_size)]
-    from tqdm import tqdm
-
     report = progress if callable(progress) else None
-    params_all: list[dict[str, torch.Tensor]] = []
-    for ci, chunk in enumerate(
-        tqdm(
-            chunks,
-            desc="synthesize",
-            unit="batch",
-            disable=report is not None or not progress or len(chunks) < 2,
-            file=sys.stderr,
-        )
-    ):
-        on_step = None
-        if report is not None:
-            # Optimisation is the bulk of the time: 95 % of the bar, spread over the chunks.
-            def on_step(s: float, ci: int = ci, r: Callable[[float], None] = report) -> None:
-                r(0.95 * (ci + s) / len(chunks))
+    on_step = None
+    if report is not None:
+        # Optimisation is the bulk of the time: 95 % of the bar.
+        def on_step(s: float, r: Callable[[float], None] = report) -> None:
+            r(0.95 * s)
 
-        params_all.append(
-            optimise_candidates(obj, layer, chunk, g_unit, cfg, obj_pts, obj_nrm, on_step=on_step)
-        )
-    params = {k: torch.cat([p[k] for p in params_all]) for k in params_all[0]}
-    t_close = 0.0
-    if cfg.close:
-        t_close = time.perf_counter()
-        from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
-
-        closed = close_hand(
-            params,
-            obj,
-            layer,
-            ClosingConfig(
-                target_depth_m=cfg.close_depth_m,
-                cap_depth_m=cfg.close_cap_depth_m,
-                fingers=cfg.close_fingers,
-            ),
-        )
-        params = {k: closed.params()[k] for k in ("global_orient", "transl", "hand_pose")}
-        t_close = time.perf_counter() - t_close
+    bar = report is None and bool(progress)
+    params, t_close = _optimise_pool(obj, layer, cands, g_unit, cfg, obj_pts, obj_nrm, on_step, bar)
     t1 = time.perf_counter()
     out, recs = evaluate_candidates(obj, layer, params, g_unit, cfg)
     if report is not None:
         report(0.96)  # each stage end is also where a cancelled job stops
     order = sorted(range(m), key=lambda i: (recs[i]["energies"]["score"], i))
     t_check = time.perf_counter()
+    t_retry = 0.0
     if cfg.hold_check:
         order = hold_checked_order(obj, out, recs, order, n, g_unit, cfg)
+        t_check = time.perf_counter() - t_check
+        rounds = 1
+        while rounds < cfg.hold_check_rounds and _held_count(recs, cfg) < n:
+            # Too few held: a fresh pool (the seed's generator goes on), optimised and checked the
+            # same way; the ranking then runs over every round's candidates.
+            t_r = time.perf_counter()
+            more = make_candidates(obj, layer, m, -g_unit, cfg, rng)
+            step = None if report is None else (lambda s, r=report: r(0.96))
+            p_more, _ = _optimise_pool(obj, layer, more, g_unit, cfg, obj_pts, obj_nrm, step, False)
+            out_more, r_more = evaluate_candidates(obj, layer, p_more, g_unit, cfg)
+            o_more = sorted(range(m), key=lambda i: (r_more[i]["energies"]["score"], i))
+            hold_checked_order(obj, out_more, r_more, o_more, n, g_unit, cfg)
+            cands, recs = cands + more, recs + r_more
+            params = {k: torch.cat([params[k], p_more[k]]) for k in params}
+            rounds += 1
+            t_retry += time.perf_counter() - t_r
+        if rounds > 1:
+            out = posed_hands(layer, params)
+            order = merged_hold_order(recs, cfg)
         if report is not None:
             report(0.99)
-    t_check = time.perf_counter() - t_check
+    else:
+        t_check = 0.0
+    m = len(cands)
     order = order[:n]
     for i in order:
         add_maps(obj, out.vertices[i], out.parts, recs[i])
     sel = torch.tensor(order)
-    with torch.no_grad():
-        hand = layer(
-            global_orient=params["global_orient"][sel],
-            hand_pose=pose_argument(layer, params["hand_pose"][sel]),
-            transl=params["transl"][sel],
-        )
+    hand = posed_hands(layer, {k: v[sel] for k, v in params.items()})
     grasps = []
     for i in order:
         rec = recs[i]
@@ -602,8 +673,9 @@ def synthesize(
         timings={
             "optimise_s": t1 - t0 - t_close,
             "close_s": t_close,
-            "rank_s": t2 - t1 - t_check,
+            "rank_s": t2 - t1 - t_check - t_retry,
             "check_s": t_check,
+            "retry_s": t_retry,
             "total_s": t2 - t0,
         },
     )
