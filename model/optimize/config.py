@@ -192,6 +192,8 @@ class SynthConfig:
         hold_check_rounds: at most this many pools: while fewer than ``n`` candidates of the
             pools so far held under the request's gravity (within that depth), a fresh pool of
             ``pool_size(n)`` is optimised and checked, and the ranking runs over all of them.
+            Two rounds on training objects (``benchmarks/results/checked_rounds_trial``): PyBullet
+            1 s holds +8 points, but most rescued grasps are tray poses (tray share 35 -> 48 %).
         close: after the optimisation, close every candidate's fingers in MuJoCo
             (``optimize.closing.close_hand``) before the ranking. Off: measured on 96 grasps of
             training objects it took the MuJoCo 1 s hold from 21.9 % to 20.8 % and the PyBullet
