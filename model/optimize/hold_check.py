@@ -15,10 +15,14 @@ The evaluation's displacement metric stays PyBullet, a different simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from forcegrasp.model.hand.types import HandMesh
+
+if TYPE_CHECKING:
+    from forcegrasp.model.labelling.scene import PhysicsParams
 
 SIX = (
     (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
@@ -66,7 +70,7 @@ def hold_test(
     chunk_steps: int = 100,
     gravity_mps2: float = 9.81,
     six_duration_s: float | None = None,
-    params=None,
+    params: PhysicsParams | None = None,
 ) -> HoldResult:
     """Hold ``object_mesh`` (canonical frame, CoM at the origin) in the static ``hand`` for
     ``duration_s`` under ``gravity_unit`` (and for ``six_duration_s``, default ``duration_s``,

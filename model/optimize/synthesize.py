@@ -423,11 +423,9 @@ def hold_checked_order(
             hold_check_s=float(res.seconds + long_s),
         )
         e["hold_tested"] = 1.0
-        # Deeper than the distinction test allows (5 mm): it cannot count as held there.
-        deep = e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
         tested.append((hold_key(e, cfg), i))
         if (
-            res.held and long_held and not deep
+            res.held and long_held and not too_deep(e, cfg)
             and (not cfg.hold_check_six or res.six_held == 6)
         ):  # fmt: skip
             good += 1
@@ -443,23 +441,25 @@ def hold_checked_order(
     return [i for _, i in sorted(tested)] + [i for i in order if i not in done]
 
 
+def too_deep(e: dict[str, float], cfg: SynthConfig) -> bool:
+    """A candidate (its energies) deeper than the distinction test allows
+    (``hold_check_max_depth_mm``, 5 mm): it cannot count as held there."""
+    return e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
+
+
 def hold_key(e: dict[str, float], cfg: SynthConfig) -> tuple[float, ...]:
     """The hold check's ranking key of a tested candidate's energies (smaller first): held, within
     the depth limit, more of the six directions, held the longer time, then the score."""
-    deep = e["max_depth_mm"] >= cfg.hold_check_max_depth_mm
     return (
-        0.0 if e["hold_held"] else 1.0, float(deep), -float(max(e["hold_six_held"], 0.0)),
+        0.0 if e["hold_held"] else 1.0, float(too_deep(e, cfg)),
+        -float(max(e["hold_six_held"], 0.0)),
         float(e["hold_long_held"] == 0.0 or not e["hold_held"]), e["score"],
     )  # fmt: skip
 
 
 def _held_count(recs: list[dict[str, Any]], cfg: SynthConfig) -> int:
     """Candidates that held under the request's gravity within the depth limit."""
-    return sum(
-        bool(r["energies"]["hold_held"])
-        and r["energies"]["max_depth_mm"] < cfg.hold_check_max_depth_mm
-        for r in recs
-    )
+    return sum(bool(r["energies"]["hold_held"]) and not too_deep(r["energies"], cfg) for r in recs)
 
 
 def merged_hold_order(recs: list[dict[str, Any]], cfg: SynthConfig) -> list[int]:
