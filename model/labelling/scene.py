@@ -105,6 +105,52 @@ class Scene:
     params: PhysicsParams = field(default_factory=PhysicsParams)
 
 
+def convex_hull_mesh(points: np.ndarray) -> tuple[trimesh.Trimesh, float] | None:
+    """The convex hull of ``points (P, 3)`` as a mesh with outward winding, and its volume (cubic
+    units of the points), or None where qhull fails (flat or collinear points).
+
+    The same vertices and faces as ``trimesh.convex.convex_hull`` gives on a hull that qhull
+    orients consistently (qhull's ``QbB Pp Qt``, unreferenced points dropped in sorted order,
+    zero-area faces dropped, each face turned to face away from the centroid), without the
+    adjacency work of its consistency repair: that repair and ``Trimesh``'s processing took
+    about 45 % of building a hold-test scene. The winding is then checked against qhull's own
+    outward normals; a face that disagrees with them falls back to ``trimesh.convex.convex_hull``.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(points, qhull_options="QbB Pp Qt")
+    except (QhullError, ValueError):
+        return None
+    vid = np.sort(hull.vertices)
+    mask = np.zeros(len(hull.points), dtype=np.int64)
+    mask[vid] = np.arange(len(vid))
+    faces = mask[hull.simplices]
+    vertices = hull.points[vid]
+    tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(cross, axis=1)
+    valid = norm > 1e-12 * max(1.0, float(norm.max(initial=0.0)))
+    faces, tri, cross, norm, outward = (
+        faces[valid], tri[valid], cross[valid], norm[valid], hull.equations[valid, :3]
+    )  # fmt: skip
+    if len(faces) == 0:
+        return None
+    area = 0.5 * norm
+    centre = tri.mean(axis=1)
+    centroid = (centre * area[:, None]).sum(0) / area.sum()
+    backwards = ((cross / norm[:, None]) * (centre - centroid)).sum(1) < 0.0
+    faces[backwards] = faces[backwards][:, ::-1]
+    cross[backwards] *= -1.0
+    if np.any((cross * outward).sum(1) <= 0.0):  # qhull's normals disagree: the careful path
+        mesh = trimesh.convex.convex_hull(points)
+        return mesh, abs(float(mesh.volume))
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
+    t = vertices[faces]  # qhull's own volume is that of the box-scaled points (QbB)
+    volume = float(np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum()) / 6.0
+    return mesh, abs(volume)
+
+
 def hand_part_hulls(
     hand: HandMesh, min_vertices: int = 4, min_volume_m3: float = 1e-10
 ) -> tuple[dict[int, trimesh.Trimesh], tuple[int, ...]]:
@@ -135,15 +181,11 @@ def hand_part_hulls(
         if len(pts) < min_vertices:
             skipped.append(k)
             continue
-        try:
-            hull = trimesh.convex.convex_hull(pts)
-        except Exception:  # qhull fails on degenerate (flat or collinear) point sets
-            skipped.append(k)
+        got = convex_hull_mesh(pts)
+        if got is None or len(got[0].faces) < 4 or got[1] < min_volume_m3:
+            skipped.append(k)  # qhull fails on degenerate (flat or collinear) point sets
             continue
-        if len(hull.faces) < 4 or abs(float(hull.volume)) < min_volume_m3:
-            skipped.append(k)
-            continue
-        hulls[k] = hull
+        hulls[k] = got[0]
     return hulls, tuple(skipped)
 
 
@@ -221,12 +263,9 @@ def usable_pieces(
         v = np.asarray(p.vertices, dtype=np.float64)
         if len(v) < 4 or not np.all(np.isfinite(v)):
             continue
-        try:
-            hull = trimesh.convex.convex_hull(v)
-        except Exception:  # qhull: flat or collinear points
-            continue
-        if len(hull.faces) >= 4 and abs(float(hull.volume)) >= min_volume_m3:
-            out.append(hull)
+        got = convex_hull_mesh(v)  # None: qhull fails on flat or collinear points
+        if got is not None and len(got[0].faces) >= 4 and got[1] >= min_volume_m3:
+            out.append(got[0])
     return out
 
 
