@@ -178,3 +178,32 @@ def test_workers_give_the_same_rows(tmp_path):
     assert [r.score.displacement_cm for r in two.rows] == pytest.approx(
         [r.score.displacement_cm for r in one.rows]
     )
+
+
+def test_the_csv_has_every_column_when_the_first_grasp_failed(tmp_path):
+    """A grasp the method fails on has no human-likeness scores; the CSV still has those columns
+    (it took them from the first row only, and a run whose first row failed could not write it)."""
+    palm = registry.benchmark_fn("palm-under")
+    calls = []
+
+    def first_fails(obj, n, seed):
+        calls.append(seed)
+        if len(calls) == 1:
+            raise RuntimeError("no contact predicted")
+        return palm(obj, n, seed)
+
+    res = bm.run_benchmark(
+        first_fails, objects=[TRAIN_OBJECT], rotations=2, metrics=("displacement",),
+        progress=False, method_name="first-fails",
+    )  # fmt: skip
+    assert res.rows[0].method_error and res.rows[0].humanlike is None
+    assert res.rows[1].method_error is None and res.rows[1].humanlike is not None
+    paths = res.write(tmp_path)
+    import csv
+
+    with paths["rows_csv"].open(newline="") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 2
+    assert "humanlike_tray" in table[0] and table[0]["humanlike_tray"] == ""
+    assert table[1]["humanlike_tray"] in ("True", "False")
+    assert table[0]["method_error"].endswith("no contact predicted")

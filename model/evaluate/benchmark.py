@@ -208,14 +208,16 @@ class BenchmarkResult:
         with paths["rows_jsonl"].open("w") as f:
             for r in rows:
                 f.write(json.dumps(_json_safe(r), allow_nan=False) + "\n")
-        flat_keys = [
-            k for k in (rows[0] if rows else {}) if not isinstance(rows[0][k], list | dict)
-        ]
+        # The columns of every row, in first-seen order: a grasp the method failed on has no
+        # scores of a metric that needs a hand (the human-likeness columns, for one).
+        flat_keys = list(
+            dict.fromkeys(k for r in rows for k, v in r.items() if not isinstance(v, list | dict))
+        )
         with paths["rows_csv"].open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=flat_keys, extrasaction="ignore")
             w.writeheader()
             for r in rows:
-                w.writerow({k: ("" if r[k] is None else r[k]) for k in flat_keys})
+                w.writerow({k: ("" if r.get(k) is None else r[k]) for k in flat_keys})
         paths["rotations"].write_text(
             json.dumps(
                 {
