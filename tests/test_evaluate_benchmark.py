@@ -207,3 +207,4 @@ def test_the_csv_has_every_column_when_the_first_grasp_failed(tmp_path):
     assert "humanlike_tray" in table[0] and table[0]["humanlike_tray"] == ""
     assert table[1]["humanlike_tray"] in ("True", "False")
     assert table[0]["method_error"].endswith("no contact predicted")
+    assert "joints_canonical" not in table[0]  # a list in the rows that have a hand

@@ -208,11 +208,11 @@ class BenchmarkResult:
         with paths["rows_jsonl"].open("w") as f:
             for r in rows:
                 f.write(json.dumps(_json_safe(r), allow_nan=False) + "\n")
-        # The columns of every row, in first-seen order: a grasp the method failed on has no
-        # scores of a metric that needs a hand (the human-likeness columns, for one).
-        flat_keys = list(
-            dict.fromkeys(k for r in rows for k, v in r.items() if not isinstance(v, list | dict))
-        )
+        # The scalar columns of every row, in first-seen order: a grasp the method failed on has
+        # no scores of a metric that needs a hand (the human-likeness columns, for one), and None
+        # where the others have a list (the joints), which stays out of the CSV.
+        nested = {k for r in rows for k, v in r.items() if isinstance(v, list | dict)}
+        flat_keys = [k for k in dict.fromkeys(k for r in rows for k in r) if k not in nested]
         with paths["rows_csv"].open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=flat_keys, extrasaction="ignore")
             w.writeheader()
