@@ -5,6 +5,7 @@ Runs on a *training* YCB object (``shared/objects.md``: the HO3D objects are ben
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 
@@ -199,8 +200,6 @@ def test_the_csv_has_every_column_when_the_first_grasp_failed(tmp_path):
     assert res.rows[0].method_error and res.rows[0].humanlike is None
     assert res.rows[1].method_error is None and res.rows[1].humanlike is not None
     paths = res.write(tmp_path)
-    import csv
-
     with paths["rows_csv"].open(newline="") as f:
         table = list(csv.DictReader(f))
     assert len(table) == 2

@@ -13,13 +13,15 @@ from forcegrasp.model.labelling.scene import convex_hull_mesh, hand_part_hulls, 
 
 def _same_as_trimesh(points: np.ndarray) -> None:
     ref = trimesh.convex.convex_hull(points)
-    got = convex_hull_mesh(points)
-    assert got is not None
-    mesh, volume = got
+    mesh = convex_hull_mesh(points)
+    assert mesh is not None
     np.testing.assert_array_equal(mesh.vertices, ref.vertices)
     np.testing.assert_array_equal(mesh.faces, ref.faces)
-    assert abs(volume - abs(float(ref.volume))) <= 1e-9 * max(1e-12, abs(float(ref.volume)))
     assert mesh.is_winding_consistent and mesh.volume > 0  # outward: a positive signed volume
+    # the volume floor reads the hull's volume to within 1e-9 of trimesh's
+    volume = abs(float(ref.volume))
+    assert convex_hull_mesh(points, min_volume=volume * (1 - 1e-9)) is not None
+    assert convex_hull_mesh(points, min_volume=volume * (1 + 1e-9)) is None
 
 
 def test_matches_trimesh_on_random_clouds_of_every_scale() -> None:

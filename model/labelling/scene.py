@@ -105,9 +105,10 @@ class Scene:
     params: PhysicsParams = field(default_factory=PhysicsParams)
 
 
-def convex_hull_mesh(points: np.ndarray) -> tuple[trimesh.Trimesh, float] | None:
-    """The convex hull of ``points (P, 3)`` as a mesh with outward winding, and its volume (cubic
-    units of the points), or None where qhull fails (flat or collinear points).
+def convex_hull_mesh(points: np.ndarray, min_volume: float = 0.0) -> trimesh.Trimesh | None:
+    """The convex hull of ``points (P, 3)`` as a mesh with outward winding, or None where qhull
+    fails (flat or collinear points), the hull has fewer than 4 faces, or it encloses less than
+    ``min_volume`` (cubic units of the points).
 
     The same vertices and faces as ``trimesh.convex.convex_hull`` gives on a hull that qhull
     orients consistently (qhull's ``QbB Pp Qt``, unreferenced points dropped in sorted order,
@@ -134,7 +135,7 @@ def convex_hull_mesh(points: np.ndarray) -> tuple[trimesh.Trimesh, float] | None
     faces, tri, cross, norm, outward = (
         faces[valid], tri[valid], cross[valid], norm[valid], hull.equations[valid, :3]
     )  # fmt: skip
-    if len(faces) == 0:
+    if len(faces) < 4:
         return None
     area = 0.5 * norm
     centre = tri.mean(axis=1)
@@ -144,11 +145,15 @@ def convex_hull_mesh(points: np.ndarray) -> tuple[trimesh.Trimesh, float] | None
     cross[backwards] *= -1.0
     if np.any((cross * outward).sum(1) <= 0.0):  # qhull's normals disagree: the careful path
         mesh = trimesh.convex.convex_hull(points)
-        return mesh, abs(float(mesh.volume))
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
-    t = vertices[faces]  # qhull's own volume is that of the box-scaled points (QbB)
-    volume = float(np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum()) / 6.0
-    return mesh, abs(volume)
+        volume = abs(float(mesh.volume))
+    else:
+        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
+        # qhull's own volume is that of the box-scaled points (QbB). Any vertex of a face gives
+        # its plane's offset, so the face's first vertex before the flip serves.
+        volume = abs(float(np.einsum("ij,ij->", tri[:, 0], cross))) / 6.0
+    if len(mesh.faces) < 4 or volume < min_volume:
+        return None
+    return mesh
 
 
 def hand_part_hulls(
@@ -181,11 +186,11 @@ def hand_part_hulls(
         if len(pts) < min_vertices:
             skipped.append(k)
             continue
-        got = convex_hull_mesh(pts)
-        if got is None or len(got[0].faces) < 4 or got[1] < min_volume_m3:
-            skipped.append(k)  # qhull fails on degenerate (flat or collinear) point sets
+        hull = convex_hull_mesh(pts, min_volume_m3)
+        if hull is None:  # flat, collinear, or too thin
+            skipped.append(k)
             continue
-        hulls[k] = got[0]
+        hulls[k] = hull
     return hulls, tuple(skipped)
 
 
@@ -263,9 +268,9 @@ def usable_pieces(
         v = np.asarray(p.vertices, dtype=np.float64)
         if len(v) < 4 or not np.all(np.isfinite(v)):
             continue
-        got = convex_hull_mesh(v)  # None: qhull fails on flat or collinear points
-        if got is not None and len(got[0].faces) >= 4 and got[1] >= min_volume_m3:
-            out.append(got[0])
+        hull = convex_hull_mesh(v, min_volume_m3)  # None: flat, collinear, or too thin
+        if hull is not None:
+            out.append(hull)
     return out
 
 
