@@ -104,6 +104,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--point-xyz-scale", type=float, default=None, help="GeneratorConfig.point_xyz_scale"
     )
     ap.add_argument(
+        "--contact-decoder", choices=("cvae", "anchors"), default=None,
+        help="GeneratorConfig.contact_decoder (default: the config's)",
+    )  # fmt: skip
+    ap.add_argument(
         "--prior-draws", type=int, default=4, help="prior draws per sample (per-object)"
     )
     ap.add_argument(
@@ -141,6 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if a.point_xyz_scale is not None:
         nc = dataclasses.replace(nc, point_xyz_scale=a.point_xyz_scale)
+    if a.contact_decoder is not None:
+        nc = dataclasses.replace(nc, contact_decoder=a.contact_decoder)
     model = ForceAwareGenerator(
         dataclasses.replace(nc, contact_pool=a.contact_pool, learned_prior=a.learned_prior)
     )

@@ -1,7 +1,8 @@
 """``forcegrasp train``: train the force-aware generator on data set shards (v2, or v1).
 
-A named recipe (``--config paper``, ``cpu``, or ``cpu-no-force``: the ``cpu`` recipe without the
-force branch, for the ``no-force`` ablation) with any field overridden; validation split by
+A named recipe (``--config paper``, ``cpu``, ``cpu-no-force``: the ``cpu`` recipe without the
+force branch, for the ``no-force`` ablation, or ``cpu-anchors``: the ``cpu`` recipe with the anchor
+decoder in place of the contact and part cVAEs) with any field overridden; validation split by
 object (``--val-fraction``); one CSV row per epoch (``--csv``, default ``<out>.csv``); a checkpoint
 every ``--save-every`` epochs that ``--resume`` continues from; the best validation checkpoint as
 ``<out stem>.best.pt``.
@@ -16,7 +17,7 @@ from pathlib import Path
 
 # the names of ``forcegrasp.model.generator.train.CONFIGS`` (kept here so that the parser does not
 # import torch; a test checks that the two agree)
-CONFIG_NAMES = ("paper", "cpu", "cpu-no-force")
+CONFIG_NAMES = ("paper", "cpu", "cpu-no-force", "cpu-anchors")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,6 +41,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--kl-ramp-epochs", type=float, default=None,
         help="epochs over which the KL weight ramps up (default 1: the first epoch)",
+    )  # fmt: skip
+    p.add_argument(
+        "--anchor-weight", type=float, default=None,
+        help="weight of the anchor decoder's own term (cpu-anchors; default 0.1)",
     )  # fmt: skip
     p.add_argument(
         "--learned-prior", action="store_true",
@@ -96,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
             "stability": args.stability_weight,
             "kl_end": args.kl_end,
             "kl_ramp_epochs": args.kl_ramp_epochs,
+            "anchor": args.anchor_weight,
         }.items()
         if v is not None
     }

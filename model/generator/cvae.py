@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 
-def _point_mlp(cin: int, hidden: int, cout: int) -> nn.Sequential:
+def point_mlp(cin: int, hidden: int, cout: int) -> nn.Sequential:
     return nn.Sequential(
         nn.Linear(cin, hidden),
         nn.ReLU(),
@@ -50,13 +50,13 @@ class StageCVAE(nn.Module):
             raise ValueError(f"unknown pool {pool!r}: 'max' or 'max+weighted'")
         self.pool = pool
         self.latent_dim = latent_dim
-        self.enc_point = _point_mlp(feat_dim + cond_dim + target_dim, hidden, hidden)
+        self.enc_point = point_mlp(feat_dim + cond_dim + target_dim, hidden, hidden)
         self.enc_head = nn.Linear(hidden, 2 * latent_dim)
-        self.dec = _point_mlp(feat_dim + cond_dim + latent_dim, hidden, out_dim)
+        self.dec = point_mlp(feat_dim + cond_dim + latent_dim, hidden, out_dim)
         self.prior_point: nn.Sequential | None = None
         self.prior_head: nn.Linear | None = None
         if learned_prior:
-            self.prior_point = _point_mlp(feat_dim + cond_dim, hidden, hidden)
+            self.prior_point = point_mlp(feat_dim + cond_dim, hidden, hidden)
             self.prior_head = nn.Linear(hidden, 2 * latent_dim)
             nn.init.zeros_(self.prior_head.weight)
             nn.init.zeros_(self.prior_head.bias)

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.stability import stability_loss
 
+from .anchors import anchor_targets
 from .network import GeneratorOutput
 
 
@@ -53,6 +54,11 @@ class LossWeights:
     # 0.001 from the first epoch gave 0.1990, no KL 0.2095. On the full data, 10 epochs with the
     # ramp gave no sharper prior draws (benchmarks/results/generator_ramp_s5).
     kl_ramp_epochs: float = 1.0
+    # Weight of the anchor term (``anchor_loss``), read only with the anchor decoder
+    # (``GeneratorConfig.contact_decoder="anchors"``): its anchors pulled towards the labels'
+    # per-part contact centroids, and its presences to the labels' parts in contact.
+    anchor: float = 0.1
+    anchor_scale_m: float = 0.01  # an anchor this far from its centroid costs 1 (squared error)
 
 
 def contact_weights(contact: torch.Tensor, boost: float = 5.0) -> torch.Tensor:
@@ -67,6 +73,26 @@ def contact_l1(
     ``(..., N)`` -> ``(...)``. Broadcasts, so ``(D, 1, N)`` draws against ``(1, L, N)`` labels
     give the ``(D, L)`` table of every draw against every label."""
     return (contact_weights(contact, boost) * (contact_hat - contact).abs()).mean(-1)
+
+
+def anchor_loss(
+    out: GeneratorOutput,
+    points: torch.Tensor,
+    contact: torch.Tensor,
+    part: torch.Tensor,
+    scale_m: float = 0.01,
+) -> torch.Tensor:
+    """The anchor decoder's own term, ``(B,)``: the binary cross-entropy of its part presences
+    against the label's parts in contact (mean over parts), plus the squared distance of each
+    present part's anchor to the label's contact centroid in units of ``scale_m`` (mean over the
+    present parts); ``anchors.anchor_targets`` gives the targets. Needs ``out.anchors``."""
+    if out.anchors is None or out.anchor_presence is None:
+        raise ValueError("anchor_loss needs the anchor decoder's outputs")
+    present, centroids = anchor_targets(points, contact, part, out.anchors.shape[1])
+    bce = F.binary_cross_entropy_with_logits(out.anchor_presence, present, reduction="none")
+    d2 = ((out.anchors - centroids) ** 2).sum(-1) / scale_m**2
+    place = (present * d2).sum(-1) / present.sum(-1).clamp(min=1.0)
+    return bce.mean(-1) + place
 
 
 def kl_term(out: GeneratorOutput, w: LossWeights) -> torch.Tensor:
@@ -114,6 +140,10 @@ def generator_loss(
     l_part = F.cross_entropy(out.part_logits.transpose(1, 2), part, reduction="none").mean(-1)
     rec = l_c + w.part * l_part
     terms = {"contact": float(l_c.detach().mean()), "part": float(l_part.detach().mean())}
+    if out.anchors is not None and w.anchor > 0:
+        l_anchor = anchor_loss(out, points, contact, part, w.anchor_scale_m)
+        rec = rec + w.anchor * l_anchor
+        terms["anchor"] = float(l_anchor.detach().mean())
     if out.force_logits is None:  # no force branch: no force term, no stability term
         total = sample_weight * (w.rec * rec + kl_w * kl_term(out, w))
     else:

@@ -20,6 +20,7 @@ from torch import nn
 
 from forcegrasp.model.hand.constants import NUM_PARTS
 
+from .anchors import AnchorStage
 from .cvae import StageCVAE, reparameterise
 from .pointnet2 import Grouping, PointNet2, PointNet2Config
 
@@ -39,6 +40,15 @@ class GeneratorConfig:
     # PointNet++'s per-point features are built from relative coordinates and normals: two points
     # of one flat face look alike, so a decoder cannot put a latent's contact on one end of it.
     point_xyz_scale: float = 0.0
+    # "cvae": the paper's contact and part cVAEs (per-point decoders); "anchors": one cVAE whose
+    # decoder places an anchor per hand part and gives both maps from it (``anchors.AnchorStage``).
+    contact_decoder: str = "cvae"
+
+    def __post_init__(self) -> None:
+        if self.contact_decoder not in ("cvae", "anchors"):
+            raise ValueError(
+                f"contact_decoder must be 'cvae' or 'anchors', got {self.contact_decoder!r}"
+            )
 
     @property
     def feat_dim(self) -> int:
@@ -58,6 +68,9 @@ class GeneratorOutput:
         kl: (B,) summed KL of the stages (zero at inference).
         kl_dims: (B, K * L) the KL of every latent dimension of the K stages, nats (training
             passes only; what the free-bits form of the loss reads).
+        anchors, anchor_presence: (B, 16, 3) metres (the regressed positions, before their snap
+            onto the points) and (B, 16) logits, from the anchor decoder
+            (``GeneratorConfig.contact_decoder="anchors"``) only; None otherwise.
     """
 
     contact: torch.Tensor
@@ -65,6 +78,8 @@ class GeneratorOutput:
     force_logits: torch.Tensor | None
     kl: torch.Tensor
     kl_dims: torch.Tensor | None = None
+    anchors: torch.Tensor | None = None
+    anchor_presence: torch.Tensor | None = None
 
     @property
     def has_force(self) -> bool:
@@ -83,10 +98,16 @@ class ForceAwareGenerator(nn.Module):
         d = c.feat_dim
         self.backbone = PointNet2(c.pointnet)
         lp = c.learned_prior
-        self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden, c.contact_pool, lp)
-        self.part_vae = StageCVAE(
-            d, 1, c.num_parts, c.num_parts, c.latent_dim, c.hidden, learned_prior=lp
-        )
+        self.anchor_vae: AnchorStage | None = None
+        if c.contact_decoder == "anchors":
+            if lp:
+                raise ValueError("the anchor decoder has no learned prior")
+            self.anchor_vae = AnchorStage(d, c.num_parts, c.latent_dim, c.hidden)
+        else:
+            self.contact_vae = StageCVAE(d, 0, 1, 1, c.latent_dim, c.hidden, c.contact_pool, lp)
+            self.part_vae = StageCVAE(
+                d, 1, c.num_parts, c.num_parts, c.latent_dim, c.hidden, learned_prior=lp
+            )
         self.force_vae: StageCVAE | None = None
         if c.force_branch:
             self.force_vae = StageCVAE(
@@ -124,14 +145,23 @@ class ForceAwareGenerator(nn.Module):
         feats = self.point_features(points, normals, grouping)
         c_in = contact.unsqueeze(-1)
         p_in = F.one_hot(part, self.config.num_parts).to(feats.dtype)
-        mu1, lv1 = self.contact_vae.encode(feats, None, c_in)
-        c_logit = self.contact_vae.decode(feats, None, reparameterise(mu1, lv1))
-        mu2, lv2 = self.part_vae.encode(feats, c_in, p_in)
-        p_logit = self.part_vae.decode(feats, c_in, reparameterise(mu2, lv2))
-        dims = [
-            self.contact_vae.kl_dims(mu1, lv1, feats, None),
-            self.part_vae.kl_dims(mu2, lv2, feats, c_in),
-        ]
+        anchors = presence = None
+        if self.anchor_vae is not None:
+            mu1, lv1 = self.anchor_vae.encode(feats, points, contact, part)
+            dec = self.anchor_vae.decode(feats, points, reparameterise(mu1, lv1))
+            contact_hat, p_logit = dec.contact, dec.part_logits
+            anchors, presence = dec.raw_anchors, dec.presence_logits
+            dims = [self.anchor_vae.kl_dims(mu1, lv1)]
+        else:
+            mu1, lv1 = self.contact_vae.encode(feats, None, c_in)
+            c_logit = self.contact_vae.decode(feats, None, reparameterise(mu1, lv1))
+            contact_hat = torch.sigmoid(c_logit[..., 0])
+            mu2, lv2 = self.part_vae.encode(feats, c_in, p_in)
+            p_logit = self.part_vae.decode(feats, c_in, reparameterise(mu2, lv2))
+            dims = [
+                self.contact_vae.kl_dims(mu1, lv1, feats, None),
+                self.part_vae.kl_dims(mu2, lv2, feats, c_in),
+            ]
         f_logit = None
         if self.force_vae is not None:
             cond3 = torch.cat([c_in, p_in], -1)
@@ -140,7 +170,7 @@ class ForceAwareGenerator(nn.Module):
             dims.append(self.force_vae.kl_dims(mu3, lv3, feats, cond3))
         kl_dims = torch.cat(dims, -1)
         return GeneratorOutput(
-            torch.sigmoid(c_logit[..., 0]), p_logit, f_logit, kl_dims.sum(-1), kl_dims
+            contact_hat, p_logit, f_logit, kl_dims.sum(-1), kl_dims, anchors, presence
         )
 
     @torch.no_grad()
@@ -152,7 +182,7 @@ class ForceAwareGenerator(nn.Module):
 
         ``points (B, N, 3)``, ``normals (B, N, 3)``; one sample per batch row (repeat rows for more).
         """
-        return self._chain(self.point_features(points, normals), generator)
+        return self._chain(self.point_features(points, normals), points, generator)
 
     @torch.no_grad()
     def sample_one_object(
@@ -167,16 +197,27 @@ class ForceAwareGenerator(nn.Module):
         and its features shared by the ``n`` rows. Outputs are ``(n, N, ...)``."""
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        feats = self.point_features(points.reshape(1, -1, 3), normals.reshape(1, -1, 3))
-        return self._chain(feats.expand(n, -1, -1), generator)
+        pts = points.reshape(1, -1, 3)
+        feats = self.point_features(pts, normals.reshape(1, -1, 3))
+        return self._chain(feats.expand(n, -1, -1), pts.expand(n, -1, -1), generator)
 
-    def _chain(self, feats: torch.Tensor, generator: torch.Generator | None) -> GeneratorOutput:
-        """The stages on object features ``(B, N, D)``, each latent drawn from its prior."""
+    def _chain(
+        self, feats: torch.Tensor, points: torch.Tensor, generator: torch.Generator | None
+    ) -> GeneratorOutput:
+        """The stages on object features ``(B, N, D)`` of ``points (B, N, 3)``, each latent drawn
+        from its prior."""
         b = feats.shape[0]
-        cv = self.contact_vae
-        contact = torch.sigmoid(cv.decode(feats, None, cv.draw(feats, None, generator))[..., 0])
+        anchors = presence = None
+        if self.anchor_vae is not None:
+            dec = self.anchor_vae.decode(feats, points, self.anchor_vae.draw(feats, generator))
+            contact, p_logit = dec.contact, dec.part_logits
+            anchors, presence = dec.raw_anchors, dec.presence_logits
+        else:
+            cv = self.contact_vae
+            contact = torch.sigmoid(cv.decode(feats, None, cv.draw(feats, None, generator))[..., 0])
+            c_in = contact.unsqueeze(-1)
+            p_logit = self.part_vae.decode(feats, c_in, self.part_vae.draw(feats, c_in, generator))
         c_in = contact.unsqueeze(-1)
-        p_logit = self.part_vae.decode(feats, c_in, self.part_vae.draw(feats, c_in, generator))
         f_logit = None
         if self.force_vae is not None:
             p_in = F.one_hot(p_logit.argmax(-1), self.config.num_parts).to(feats.dtype)
@@ -184,7 +225,8 @@ class ForceAwareGenerator(nn.Module):
             f_logit = self.force_vae.decode(
                 feats, cond3, self.force_vae.draw(feats, cond3, generator)
             )
-        return GeneratorOutput(contact, p_logit, f_logit, torch.zeros(b, dtype=feats.dtype))
+        zeros = torch.zeros(b, dtype=feats.dtype)
+        return GeneratorOutput(contact, p_logit, f_logit, zeros, None, anchors, presence)
 
     @torch.no_grad()
     def sample_force_given(

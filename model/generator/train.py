@@ -63,6 +63,8 @@ class TrainConfig:
 # its ceiling, log(1 + g)), so it no longer makes the forces hold the object: a known limit. See
 # benchmarks/results/generator_recipe_s3/report.md.
 # "cpu-no-force": the "cpu" recipe without the force branch (the paper's ablation 1, ``no-force``).
+# "cpu-anchors": the "cpu" recipe with the anchor decoder in place of the contact and part cVAEs
+# (``anchors.AnchorStage``).
 _CPU_TRAIN = TrainConfig(
     epochs=40, batch_size=8, lr=1e-3, n_points=1024,
     weights=LossWeights(force_loss="ce", free_bits=0.25, stability=0.02),
@@ -74,6 +76,7 @@ CONFIGS: dict[str, tuple[TrainConfig, GeneratorConfig]] = {
     "paper": (TrainConfig(), GeneratorConfig()),
     "cpu": (_CPU_TRAIN, _CPU_NET),
     "cpu-no-force": (_CPU_TRAIN, dataclasses.replace(_CPU_NET, force_branch=False)),
+    "cpu-anchors": (_CPU_TRAIN, dataclasses.replace(_CPU_NET, contact_decoder="anchors")),
 }
 
 
