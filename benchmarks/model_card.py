@@ -123,9 +123,19 @@ def card_text(
         "",
         "## What it is",
         "",
-        "The force-aware contact generator of the paper (PointNet++ object features, successive "
-        "cVAEs for contact likelihood, hand part"
-        + (", normal-force bin" if info.force_branch else "; trained **without the force branch**")
+        (
+            "The force-aware contact generator of the paper (PointNet++ object features, "
+            "successive cVAEs for contact likelihood, hand part"
+            if info.config.get("contact_decoder", "cvae") == "cvae"
+            else "The force-aware contact generator, **with the anchor decoder** in place of the "
+            "paper's contact and part cVAEs (PointNet++ object features; one cVAE places an "
+            "anchor per hand part and gives the contact and part maps, `model/generator/anchors.py`"
+        )
+        + (
+            "; then the paper's normal-force bin cVAE"
+            if info.force_branch
+            else "; trained **without the force branch**"
+        )
         + f"), served by the methods {methods}.",
         "",
         f"- file: {size / 1e6:.2f} MB, sha256 `{sha}`"
