@@ -27,9 +27,8 @@ def _sphere(seed: int, b: int = 2, n: int = 128) -> tuple[torch.Tensor, torch.Te
 def _blob_labels(
     pts: torch.Tensor, centres: list[tuple[int, int]]
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Contact ``min(1, 5 mm / distance)`` to the nearest of some points of each row, and each
-    point's part the part of that nearest point: ``centres[b] = (point index, part id)``, one blob
-    per row in ``_two_blobs``."""
+    """One blob per row: contact ``min(1, 5 mm / distance)`` to point ``i`` of row ``b``, and every
+    point of the row labelled part ``h``, for ``centres[b] = (i, h)``."""
     b, n, _ = pts.shape
     contact = torch.zeros(b, n)
     part = torch.zeros(b, n, dtype=torch.long)
@@ -59,14 +58,11 @@ def test_shapes_ranges_and_anchors_among_the_points() -> None:
     contact, part = _blob_labels(pts, [(0, 3), (5, 9)])
     out = m(pts, nrm, contact, part, torch.zeros(2, 128, 16))
     assert out.contact.shape == (2, 128) and out.part_logits.shape == (2, 128, 16)
-    assert out.kl_dims is not None and out.kl_dims.shape == (
-        2,
-        32,
-    )  # the anchor stage and the forces
+    # one latent for the anchor stage, one for the forces
+    assert out.kl_dims is not None and out.kl_dims.shape == (2, 32)
     assert out.anchors is not None and out.anchors.shape == (2, 16, 3)
     assert float(out.contact.min()) >= 0.0 and float(out.contact.max()) <= 1.0
     # the snapped anchors are convex combinations of the points: inside the sphere's bounding box
-    assert m.anchor_vae is not None
     dec = m.anchor_vae.decode(m.point_features(pts, nrm), pts, torch.randn(2, 16))
     assert float(dec.anchors.abs().max()) <= 0.05 + 1e-6
     assert dec.raw_anchors.shape == (2, 16, 3) and float(dec.radius_m.min()) >= 0.002

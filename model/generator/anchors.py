@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from .cvae import kl_per_dim, point_mlp
+from .cvae import kl_per_dim, point_mlp, standard_normal
 
 PRESENT_CONTACT = 0.5  # a part is in contact in a label when one of its points has C above this
 
@@ -132,8 +132,7 @@ class AnchorStage(nn.Module):
 
     def draw(self, feats: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
         """One latent per row from N(0, I), ``(B, L)``."""
-        eps = torch.randn((feats.shape[0], self.latent_dim), generator=generator, dtype=feats.dtype)
-        return eps.to(feats.device)
+        return standard_normal(feats, self.latent_dim, generator)
 
     @staticmethod
     def kl_dims(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:

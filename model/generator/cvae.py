@@ -76,8 +76,7 @@ class StageCVAE(nn.Module):
         self, feats: torch.Tensor, cond: torch.Tensor | None, generator: torch.Generator | None
     ) -> torch.Tensor:
         """One latent per row from the prior, ``(B, L)``."""
-        shape = (feats.shape[0], self.latent_dim)
-        eps = torch.randn(shape, generator=generator, dtype=feats.dtype).to(feats.device)
+        eps = standard_normal(feats, self.latent_dim, generator)
         if self.prior_head is None:
             return eps
         mu, logvar = self.prior(feats, cond)
@@ -116,6 +115,15 @@ class StageCVAE(nn.Module):
         zz = z.unsqueeze(1).expand(-1, feats.shape[1], -1)
         x = torch.cat([t for t in (feats, cond, zz) if t is not None], -1)
         return self.dec(x)
+
+
+def standard_normal(
+    feats: torch.Tensor, latent_dim: int, generator: torch.Generator | None
+) -> torch.Tensor:
+    """One N(0, I) latent per row of ``feats (B, ...)``, ``(B, latent_dim)``, drawn on the CPU
+    from ``generator`` (so the draws do not depend on the device) and moved to ``feats``'s."""
+    eps = torch.randn((feats.shape[0], latent_dim), generator=generator, dtype=feats.dtype)
+    return eps.to(feats.device)
 
 
 def reparameterise(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:

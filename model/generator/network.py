@@ -24,6 +24,8 @@ from .anchors import AnchorStage
 from .cvae import StageCVAE, reparameterise
 from .pointnet2 import Grouping, PointNet2, PointNet2Config
 
+CONTACT_DECODERS = ("cvae", "anchors")  # ``GeneratorConfig.contact_decoder``
+
 
 @dataclass(frozen=True)
 class GeneratorConfig:
@@ -45,9 +47,9 @@ class GeneratorConfig:
     contact_decoder: str = "cvae"
 
     def __post_init__(self) -> None:
-        if self.contact_decoder not in ("cvae", "anchors"):
+        if self.contact_decoder not in CONTACT_DECODERS:
             raise ValueError(
-                f"contact_decoder must be 'cvae' or 'anchors', got {self.contact_decoder!r}"
+                f"contact_decoder must be one of {CONTACT_DECODERS}, got {self.contact_decoder!r}"
             )
 
     @property
