@@ -153,19 +153,25 @@ def test_cpu_no_force_recipe_is_cpu_without_the_branch() -> None:
     nf_train, nf_net = CONFIGS["cpu-no-force"]
     assert nf_train == cpu_train and cpu_net.force_branch
     assert nf_net == dataclasses.replace(cpu_net, force_branch=False)
+    an_train, an_net = CONFIGS["cpu-anchors"]
+    anf_train, anf_net = CONFIGS["cpu-anchors-no-force"]
+    assert anf_train == an_train == cpu_train and an_net.force_branch
+    assert anf_net == dataclasses.replace(an_net, force_branch=False)
 
 
-def test_cli_trains_the_no_force_recipe(tmp_path) -> None:
+@pytest.mark.parametrize("recipe", ["cpu-no-force", "cpu-anchors-no-force"])
+def test_cli_trains_the_no_force_recipes(tmp_path, recipe: str) -> None:
     from forcegrasp.cli import main
 
     samples = [dataclasses.replace(_sphere_sample(i), object=f"sphere{i % 2}") for i in range(4)]
     save_samples(tmp_path / "shard-00000.npz", samples)
     out = tmp_path / "nf.pt"
     args = ["train", str(tmp_path / "shard-00000.npz"), "--out", str(out)]
-    opts = ["--config", "cpu-no-force", "--epochs", "1", "--batch-size", "2", "--n-points", "128"]
+    opts = ["--config", recipe, "--epochs", "1", "--batch-size", "2", "--n-points", "128"]
     assert main([*args, *opts, "--val-fraction", "0.5"]) == 0
     model, _ = load_checkpoint(out)
     assert model.force_vae is None and model.config.hidden == 64
+    assert (model.anchor_vae is not None) == (recipe == "cpu-anchors-no-force")
     from forcegrasp.model.data.reader import split_by_object
 
     train, val = split_by_object(samples, 0.5, seed=0)  # the split the command makes

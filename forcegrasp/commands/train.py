@@ -2,7 +2,8 @@
 
 A named recipe (``--config paper``, ``cpu``, ``cpu-no-force``: the ``cpu`` recipe without the
 force branch, for the ``no-force`` ablation, or ``cpu-anchors``: the ``cpu`` recipe with the anchor
-decoder in place of the contact and part cVAEs) with any field overridden; validation split by
+decoder in place of the contact and part cVAEs, and ``cpu-anchors-no-force``: that one without the
+force branch) with any field overridden; validation split by
 object (``--val-fraction``); one CSV row per epoch (``--csv``, default ``<out>.csv``); a checkpoint
 every ``--save-every`` epochs that ``--resume`` continues from; the best validation checkpoint as
 ``<out stem>.best.pt``.
@@ -17,7 +18,7 @@ from pathlib import Path
 
 # the names of ``forcegrasp.model.generator.train.CONFIGS`` (kept here so that the parser does not
 # import torch; a test checks that the two agree)
-CONFIG_NAMES = ("paper", "cpu", "cpu-no-force", "cpu-anchors")
+CONFIG_NAMES = ("paper", "cpu", "cpu-no-force", "cpu-anchors", "cpu-anchors-no-force")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

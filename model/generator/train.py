@@ -64,7 +64,8 @@ class TrainConfig:
 # benchmarks/results/generator_recipe_s3/report.md.
 # "cpu-no-force": the "cpu" recipe without the force branch (the paper's ablation 1, ``no-force``).
 # "cpu-anchors": the "cpu" recipe with the anchor decoder in place of the contact and part cVAEs
-# (``anchors.AnchorStage``).
+# (``anchors.AnchorStage``). "cpu-anchors-no-force": that recipe without the force branch, so that
+# the ``no-force`` ablation shares the decoder of the shipped ``force-aware`` network.
 _CPU_TRAIN = TrainConfig(
     epochs=40, batch_size=8, lr=1e-3, n_points=1024,
     weights=LossWeights(force_loss="ce", free_bits=0.25, stability=0.02),
@@ -77,6 +78,10 @@ CONFIGS: dict[str, tuple[TrainConfig, GeneratorConfig]] = {
     "cpu": (_CPU_TRAIN, _CPU_NET),
     "cpu-no-force": (_CPU_TRAIN, dataclasses.replace(_CPU_NET, force_branch=False)),
     "cpu-anchors": (_CPU_TRAIN, dataclasses.replace(_CPU_NET, contact_decoder="anchors")),
+    "cpu-anchors-no-force": (
+        _CPU_TRAIN,
+        dataclasses.replace(_CPU_NET, contact_decoder="anchors", force_branch=False),
+    ),
 }
 
 
