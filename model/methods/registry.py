@@ -5,7 +5,8 @@ the CLI) and by the HO3D benchmark (``evaluate.benchmark.run_benchmark``, ``forc
 builds and loads it once per process. Built in: ``physics``, ``physics-checked``, ``palm-under``,
 ``heuristic-wrap``, ``force-aware`` and its ablation ``avg-force`` when a generator checkpoint
 exists (``register_force_aware``), and the ablation ``no-force`` when a no-force checkpoint exists
-(``register_ablations``).
+(``register_ablations``); each of these three generator methods also as ``<name>-checked``, its
+candidates ranked by the MuJoCo hold test (``methods.checked``).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from forcegrasp.model.methods.ablations import (
     no_force_checkpoint_exists,
 )
 from forcegrasp.model.methods.base import GraspMethod
+from forcegrasp.model.methods.checked import checked
 from forcegrasp.model.methods.force_aware import ForceAwareMethod, checkpoint_exists
 from forcegrasp.model.methods.physics import (
     PhysicsCheckedMethod,
@@ -119,9 +121,11 @@ def _reference(name: str) -> Callable[[], GraspMethod]:
 
 
 def register_force_aware() -> None:
-    """``force-aware`` is offered when a generator checkpoint exists (shipped or configured)."""
+    """``force-aware`` and ``force-aware-checked`` are offered when a generator checkpoint exists
+    (shipped or configured)."""
     if checkpoint_exists():
         register_method("force-aware", ForceAwareMethod)
+        register_method("force-aware-checked", checked(ForceAwareMethod))
 
 
 def register_ablations() -> None:
@@ -130,8 +134,10 @@ def register_ablations() -> None:
     (``$FORCEGRASP_NO_FORCE_CHECKPOINT`` or the shipped ``no_force.pt``)."""
     if checkpoint_exists():
         register_method("avg-force", AvgForceMethod)
+        register_method("avg-force-checked", checked(AvgForceMethod))
     if no_force_checkpoint_exists():
         register_method("no-force", NoForceMethod)
+        register_method("no-force-checked", checked(NoForceMethod))
 
 
 def _register_builtins() -> None:

@@ -441,6 +441,24 @@ def hold_checked_order(
     return [i for _, i in sorted(tested)] + [i for i in order if i not in done]
 
 
+def score_order(recs: list[dict[str, Any]]) -> list[int]:
+    """Candidate indices best first by ``energies["score"]`` (ties by index)."""
+    return sorted(range(len(recs)), key=lambda i: (recs[i]["energies"]["score"], i))
+
+
+def checked_ranking(
+    obj: GraspObject, out: HandOutput, g_unit: np.ndarray, n: int, cfg: SynthConfig
+) -> tuple[list[int], list[dict[str, Any]]]:
+    """The checked ranking of any batch of hands ``out`` (B grasps of ``obj``, canonical frame),
+    wherever they came from: each assessed as the synthesizer assesses its candidates
+    (``assess.assess_hands``: the QP score with its opposition and tray penalties), ordered by
+    score, then re-ranked by the MuJoCo hold test (``hold_checked_order`` under ``cfg``, until
+    ``n`` have held). ``g_unit`` (3,) unit gravity. Returns the order over the B hands and their
+    records (``energies`` with the score and the ``hold_*`` read-outs; no maps)."""
+    recs = assess_hands(obj, out, g_unit, cfg, maps=False)
+    return hold_checked_order(obj, out, recs, score_order(recs), n, g_unit, cfg), recs
+
+
 def too_deep(e: dict[str, float], cfg: SynthConfig) -> bool:
     """A candidate (its energies) deeper than the distinction test allows
     (``hold_check_max_depth_mm``, 5 mm): it cannot count as held there."""
@@ -608,7 +626,7 @@ def synthesize(
     out, recs = evaluate_candidates(obj, layer, params, g_unit, cfg)
     if report is not None:
         report(0.96)  # each stage end is also where a cancelled job stops
-    order = sorted(range(m), key=lambda i: (recs[i]["energies"]["score"], i))
+    order = score_order(recs)
     t_check = time.perf_counter()
     t_retry = 0.0
     if cfg.hold_check:
@@ -623,8 +641,7 @@ def synthesize(
             step = None if report is None else (lambda s, r=report: r(0.96))
             p_more, _ = _optimise_pool(obj, layer, more, g_unit, cfg, obj_pts, obj_nrm, step, False)
             out_more, r_more = evaluate_candidates(obj, layer, p_more, g_unit, cfg)
-            o_more = sorted(range(m), key=lambda i: (r_more[i]["energies"]["score"], i))
-            hold_checked_order(obj, out_more, r_more, o_more, n, g_unit, cfg)
+            hold_checked_order(obj, out_more, r_more, score_order(r_more), n, g_unit, cfg)
             cands, recs = cands + more, recs + r_more
             params = {k: torch.cat([params[k], p_more[k]]) for k in params}
             rounds += 1

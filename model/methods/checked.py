@@ -1,0 +1,120 @@
+"""``force-aware-checked``, ``avg-force-checked``, ``no-force-checked``: a generator method's grasps
+ranked as ``physics-checked`` ranks its candidates.
+
+The wrapped method makes ``CANDIDATES_PER_GRASP`` times the grasps asked for (generator maps ->
+keypoints -> optimiser, as it always does). The physics synthesizer's checked ranking then orders
+them (``optimize.synthesize.checked_ranking`` under ``optimize.config.checked_config()``: the QP score
+with its opposition and tray penalties, then a MuJoCo hold test of 1 s under the request's gravity
+and the six axis directions), and the ``n`` first are returned with their maps and keypoints. The
+ranking is the same for the full method and its ablations, so their rows compare like for like.
+
+The six directions are those of the evaluation's six-direction test (same scene, same settings):
+a distinction figure of these methods is not independent of their ranking, as for
+``physics-checked``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from forcegrasp.model.methods.base import CanonicalGrasps, GraspMethod, Progress, hand_layer
+from forcegrasp.model.objects.types import GraspObject
+
+# Generator candidates per returned grasp. Not tuned: 8 keeps a benchmark grasp at about the cost of
+# the paper's method at batch 8 plus up to 8 hold tests.
+CANDIDATES_PER_GRASP = 8
+
+RANKING_NOTE = (
+    "{name} ranks its generator's candidates by a MuJoCo hold test that includes the six "
+    "gravity directions of the evaluation's six-direction test (same scene and settings): "
+    "its six-direction and distinction figures are not independent of its ranking."
+)
+
+
+def _pick(values: Sequence[Any] | None, order: Sequence[int]) -> list[Any] | None:
+    return None if values is None else [values[i] for i in order]
+
+
+def select_grasps(grasps: CanonicalGrasps, order: Sequence[int]) -> CanonicalGrasps:
+    """The grasps ``order`` (indices into the batch, in that order) of ``grasps``; every per-grasp
+    field (hand, keypoints, maps ``(B, N)``, energies) follows."""
+    idx = np.asarray(order, dtype=np.int64)
+    h = grasps.hand
+    hand = replace(
+        h,
+        vertices=h.vertices[idx],
+        joints=h.joints[idx],
+        global_orient=h.global_orient[idx],
+        hand_pose=h.hand_pose[idx],
+        betas=h.betas[idx],
+        transl=h.transl[idx],
+    )
+    return CanonicalGrasps(
+        hand=hand,
+        keypoint_parts=_pick(grasps.keypoint_parts, order),
+        keypoint_points=_pick(grasps.keypoint_points, order),
+        keypoint_forces=_pick(grasps.keypoint_forces, order),
+        contact=None if grasps.contact is None else grasps.contact[idx],
+        part=None if grasps.part is None else grasps.part[idx],
+        force=None if grasps.force is None else grasps.force[idx],
+        energies=_pick(grasps.energies, order),
+    )
+
+
+class CheckedMethod:
+    """Method ``base`` with ``candidates_per_grasp`` candidates per grasp and the checked ranking
+    (see the module docstring). Registered as ``<base name>-checked``."""
+
+    def __init__(self, base: GraspMethod, candidates_per_grasp: int = CANDIDATES_PER_GRASP) -> None:
+        if candidates_per_grasp < 1:
+            raise ValueError("candidates_per_grasp must be >= 1")
+        self.base = base
+        self.candidates_per_grasp = candidates_per_grasp
+        self.name = f"{base.name}-checked"
+        self.ranking_note = RANKING_NOTE.format(name=self.name)
+
+    def load(self) -> None:
+        self.base.load()
+        hand_layer()
+
+    def synthesize(
+        self, obj: GraspObject, n: int, gravity: np.ndarray, seed: int, progress: Progress | None
+    ) -> CanonicalGrasps:
+        from forcegrasp.model.optimize.config import checked_config
+        from forcegrasp.model.optimize.synthesize import checked_ranking
+
+        if n < 1:
+            raise ValueError("n must be >= 1")
+        g = np.asarray(gravity, dtype=np.float64).reshape(3)
+        g_unit = g / np.linalg.norm(g)
+        sub: Progress | None = None
+        if progress is not None:
+            report: Callable[[float], None] = progress
+
+            def sub(s: float) -> None:  # generation is most of the time: 80 % of the bar
+                report(0.8 * s)
+
+        pool = self.base.synthesize(obj, n * self.candidates_per_grasp, g_unit, seed, sub)
+        order, recs = checked_ranking(obj, pool.hand, g_unit, n, checked_config())
+        energies = pool.energies or [{} for _ in recs]
+        pool = replace(
+            pool, energies=[e | r["energies"] for e, r in zip(energies, recs, strict=True)]
+        )
+        if progress is not None:
+            progress(1.0)
+        return select_grasps(pool, order[:n])
+
+
+def checked(method_class: type) -> Callable[[], CheckedMethod]:
+    """The registry's factory of the checked variant of ``method_class`` (a method class with a
+    ``name``); it carries the ``ranking_note`` that the benchmark prints beside its figures."""
+
+    def make() -> CheckedMethod:
+        return CheckedMethod(method_class())
+
+    make.ranking_note = RANKING_NOTE.format(name=f"{method_class.name}-checked")  # type: ignore[attr-defined]
+    return make
