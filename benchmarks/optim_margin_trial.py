@@ -1,0 +1,105 @@
+"""Trial: does letting the keypoint-guided optimiser sink the hand into the object make the
+``force-aware`` grasps hold? Training objects only (``tune_synth.objects``), never HO3D.
+
+For each object rotation of the tuning set, one ``force-aware`` grasp (the shipped checkpoint) per
+variant of ``OptimConfig``, scored as ``tune_synth`` scores (PyBullet 35 steps and 1 s, MuJoCo six
+directions, depth, volume, tray, pad opposition).
+
+Run: ``python benchmarks/optim_margin_trial.py --set small --rotations 2 --variant base margin2 ...``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import zlib
+
+import numpy as np
+
+VARIANTS = {
+    "base": {},
+    "margin1": {"pene_sdf_margin_m": 0.001},
+    "margin2": {"pene_sdf_margin_m": 0.002},
+    "margin3": {"pene_sdf_margin_m": 0.003},
+    "margin2-noinside": {"pene_sdf_margin_m": 0.002, "inside_test": False},
+    "kp1": {"w_kp": 1.0},
+    "kp1-margin2": {"w_kp": 1.0, "pene_sdf_margin_m": 0.002},
+}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--set", choices=("small", "full"), default="small")
+    ap.add_argument("--rotations", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--variant", nargs="+", default=["base", "margin2"])
+    ap.add_argument("--out", default=None, help="JSON lines of every grasp")
+    args = ap.parse_args()
+
+    import torch
+
+    torch.set_num_threads(1)
+    sys.path.insert(0, "benchmarks")
+    from tune_synth import objects
+
+    from forcegrasp.model.evaluate.benchmark import (
+        gravity_in_file_frame,
+        hands_from_method_output,
+        object_rotations,
+    )
+    from forcegrasp.model.evaluate.humanlike import humanlike_score
+    from forcegrasp.model.evaluate.scoring import score_grasps
+    from forcegrasp.model.force_aware import checkpoint_path, force_aware_grasps
+    from forcegrasp.model.generator.train import load_checkpoint
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.objects import load_object
+    from forcegrasp.model.optimize import OptimConfig
+
+    model, bins = load_checkpoint(checkpoint_path())
+    layer = HandLayer.default()
+    rows = []
+    for name, src in objects(args.set):
+        for i, r in enumerate(object_rotations(name, args.rotations, args.seed)):
+            obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
+            seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
+            for v in args.variant:
+                cfg = OptimConfig().with_(**VARIANTS[v])
+                t0 = time.perf_counter()
+                _, _, res = force_aware_grasps(
+                    model, bins, obj, 1, np.array([0.0, 0.0, -1.0]), seed, layer, cfg
+                )
+                dt = time.perf_counter() - t0
+                meshes, _ = hands_from_method_output(res.hand)
+                s = score_grasps(meshes[0], obj)[0]
+                h = humanlike_score(meshes[0], obj)
+                row = {
+                    "variant": v, "object": name, "rot": i, "sec": dt,
+                    "disp": s.displacement_cm, "stable": s.stable, "stable_1s": s.stable_1s,
+                    "six": s.six_direction_held, "dist": s.distinction,
+                    "depth": s.penetration_depth_mm, "vol": s.penetration_volume_cm3,
+                    "tray": h.tray, "opp": h.pad_opposition, "contact": s.in_contact,
+                }  # fmt: skip
+                rows.append(row)
+                print(json.dumps(row), file=sys.stderr, flush=True)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.writelines(json.dumps(r) + "\n" for r in rows)
+    for v in args.variant:
+        rs = [r for r in rows if r["variant"] == v]
+
+        def m(k: str, rs: list = rs) -> float:
+            return float(np.nanmean([float(r[k]) for r in rs]))
+
+        print(
+            f"{v:18s} n={len(rs)} disp {m('disp'):.2f} stable {100 * m('stable'):.0f}% "
+            f"1s {100 * m('stable_1s'):.0f}% dist {100 * m('dist'):.0f}% six {m('six'):.2f} "
+            f"depth {m('depth'):.2f}mm vol {m('vol'):.2f} tray {100 * m('tray'):.0f}% "
+            f"opp {100 * m('opp'):.0f}% contact {100 * m('contact'):.0f}% sec {m('sec'):.2f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
