@@ -129,6 +129,7 @@ def _isolated_registry(monkeypatch) -> None:
     monkeypatch.setattr(registry, "_INSTANCES", dict(registry._INSTANCES))
     for name in ("force-aware", "avg-force", "no-force"):
         registry.unregister_method(name)
+        registry.unregister_method(f"{name}-checked")
 
 
 def test_ablations_are_registered_only_with_their_checkpoints(tmp_path, monkeypatch) -> None:
@@ -136,16 +137,19 @@ def test_ablations_are_registered_only_with_their_checkpoints(tmp_path, monkeypa
     monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(tmp_path / "absent.pt"))
     monkeypatch.setenv("FORCEGRASP_NO_FORCE_CHECKPOINT", str(tmp_path / "absent_nf.pt"))
     registry.register_ablations()
-    assert not {"avg-force", "no-force"} & set(registry.method_names())
+    assert not {"avg-force", "no-force", "avg-force-checked", "no-force-checked"} & set(
+        registry.method_names()
+    )
     torch.manual_seed(0)
     save_checkpoint(tmp_path / "nf.pt", ForceAwareGenerator(NO_FORCE), ForceBins())
     monkeypatch.setenv("FORCEGRASP_NO_FORCE_CHECKPOINT", str(tmp_path / "nf.pt"))
     registry.register_ablations()
-    assert "no-force" in registry.method_names() and "avg-force" not in registry.method_names()
+    assert {"no-force", "no-force-checked"} <= set(registry.method_names())
+    assert not {"avg-force", "avg-force-checked"} & set(registry.method_names())
     save_checkpoint(tmp_path / "fa.pt", ForceAwareGenerator(SMALL), ForceBins(), None, 0.3)
     monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(tmp_path / "fa.pt"))
     registry.register_ablations()
-    assert {"avg-force", "no-force"} <= set(registry.method_names())
+    assert {"avg-force", "no-force", "avg-force-checked"} <= set(registry.method_names())
 
 
 def test_methods_refuse_the_wrong_checkpoints(tmp_path, monkeypatch) -> None:

@@ -11,7 +11,8 @@ refused). ``--workers N`` runs grasps in N processes.
 ``--method`` is a method of the one registry the pipeline serves
 (``forcegrasp.model.methods.registry``: ``physics``, ``physics-checked``, the reference grasps
 ``palm-under`` and ``heuristic-wrap``, ``force-aware`` and its ablation ``avg-force`` with a
-generator checkpoint, the ablation ``no-force`` with a no-force checkpoint), or
+generator checkpoint, the ablation ``no-force`` with a no-force checkpoint, and each of these
+three as ``<name>-checked``, ranked by the MuJoCo hold test), or
 ``package.module:function`` with the benchmark signature ``fn(obj, n, seed)``.
 """
 
