@@ -42,7 +42,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     sys.path.insert(0, "benchmarks")
-    from tune_synth import objects
+    from tune_synth import objects, summary_line
 
     from forcegrasp.model.evaluate.benchmark import (
         gravity_in_file_frame,
@@ -87,17 +87,7 @@ def main() -> int:
         with open(args.out, "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in rows)
     for v in args.variant:
-        rs = [r for r in rows if r["variant"] == v]
-
-        def m(k: str, rs: list = rs) -> float:
-            return float(np.nanmean([float(r[k]) for r in rs]))
-
-        print(
-            f"{v:18s} n={len(rs)} disp {m('disp'):.2f} stable {100 * m('stable'):.0f}% "
-            f"1s {100 * m('stable_1s'):.0f}% dist {100 * m('dist'):.0f}% six {m('six'):.2f} "
-            f"depth {m('depth'):.2f}mm vol {m('vol'):.2f} tray {100 * m('tray'):.0f}% "
-            f"opp {100 * m('opp'):.0f}% contact {100 * m('contact'):.0f}% sec {m('sec'):.2f}"
-        )
+        print(summary_line(f"{v:18s}", [r for r in rows if r["variant"] == v]))
     return 0
 
 

@@ -128,16 +128,22 @@ def main() -> int:
             for r in rows:
                 f.write(json.dumps(r) + "\n")
 
+    print(summary_line(args.method, rows))
+    return 0
+
+
+def summary_line(label: str, rows: list[dict]) -> str:
+    """One line of means over per-grasp rows (the keys ``main`` writes)."""
+
     def m(k: str) -> float:
         return float(np.nanmean([float(r[k]) for r in rows]))
 
-    print(
-        f"{args.method} n={len(rows)} disp {m('disp'):.2f} stable {100 * m('stable'):.0f}% "
+    return (
+        f"{label} n={len(rows)} disp {m('disp'):.2f} stable {100 * m('stable'):.0f}% "
         f"1s {100 * m('stable_1s'):.0f}% dist {100 * m('dist'):.0f}% six {m('six'):.2f} "
         f"depth {m('depth'):.2f}mm vol {m('vol'):.2f} tray {100 * m('tray'):.0f}% "
         f"opp {100 * m('opp'):.0f}% contact {100 * m('contact'):.0f}% sec {m('sec'):.2f}"
     )
-    return 0
 
 
 if __name__ == "__main__":

@@ -20,3 +20,28 @@ def backend(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[dict[str
         yield {"FORCEGRASP_REDIS_URL": r.url}
     finally:
         r.stop()
+
+
+@pytest.fixture
+def tiny_force_aware(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An untrained small generator saved as the configured checkpoint
+    (``$FORCEGRASP_GENERATOR_CHECKPOINT``), ``force-aware`` and its checked variant registered in a
+    registry copy that the test's end restores. Returns the checkpoint's path."""
+    import torch
+
+    from forcegrasp.model.force_bins import ForceBins
+    from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+    from forcegrasp.model.generator.train import save_checkpoint
+    from forcegrasp.model.methods import registry
+
+    small = GeneratorConfig(
+        hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16))
+    )
+    torch.manual_seed(0)
+    path = tmp_path / "gen.pt"
+    save_checkpoint(path, ForceAwareGenerator(small), ForceBins())
+    monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(path))
+    monkeypatch.setattr(registry, "_FACTORIES", dict(registry._FACTORIES))
+    monkeypatch.setattr(registry, "_INSTANCES", dict(registry._INSTANCES))
+    registry.register_force_aware()
+    return path

@@ -15,7 +15,6 @@ from forcegrasp.model.force_aware import (
 )
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
-from forcegrasp.model.methods import registry
 from forcegrasp.model.methods.force_aware import ForceAwareMethod
 from forcegrasp.model.objects import load_object
 from forcegrasp.model.objects.frame import rotation_to_down
@@ -83,19 +82,11 @@ def test_full_method_chains_maps_keypoints_and_optimiser(box) -> None:
     assert torch.isfinite(res.hand.vertices).all()
 
 
-def test_pipeline_serves_force_aware_from_a_checkpoint(tmp_path, monkeypatch, box) -> None:
+def test_pipeline_serves_force_aware_from_a_checkpoint(tiny_force_aware, box) -> None:
     """A checkpoint configured by environment variable registers the method; grasps come back in
     the caller's frame with the generator's maps and the keypoints chosen on them."""
     from forcegrasp.model import pipeline
-    from forcegrasp.model.generator.train import save_checkpoint
 
-    torch.manual_seed(0)
-    path = tmp_path / "gen.pt"
-    save_checkpoint(path, ForceAwareGenerator(SMALL), ForceBins())
-    monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(path))
-    monkeypatch.setattr(registry, "_FACTORIES", dict(registry._FACTORIES))
-    monkeypatch.setattr(registry, "_INSTANCES", dict(registry._INSTANCES))
-    registry.register_force_aware()
     assert "force-aware" in pipeline.method_names()
     res = pipeline.generate(box, 2, seed=0, method="force-aware", return_maps=True)
     assert len(res.grasps) == 2

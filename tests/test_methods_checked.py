@@ -90,22 +90,9 @@ def test_checked_reports_progress_and_refuses_bad_settings(box, wrap) -> None:
         CheckedMethod(wrap, candidates_per_grasp=2).synthesize(box, 0, DOWN, 1, None)
 
 
-def test_checked_force_aware_is_registered_and_served(tmp_path, monkeypatch, box) -> None:
+def test_checked_force_aware_is_registered_and_served(tiny_force_aware, box) -> None:
     from forcegrasp.model import pipeline
-    from forcegrasp.model.force_bins import ForceBins
-    from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
-    from forcegrasp.model.generator.train import save_checkpoint
 
-    small = GeneratorConfig(
-        hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16))
-    )
-    torch.manual_seed(0)
-    path = tmp_path / "gen.pt"
-    save_checkpoint(path, ForceAwareGenerator(small), ForceBins())
-    monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(path))
-    monkeypatch.setattr(registry, "_FACTORIES", dict(registry._FACTORIES))
-    monkeypatch.setattr(registry, "_INSTANCES", dict(registry._INSTANCES))
-    registry.register_force_aware()
     assert {"force-aware", "force-aware-checked"} <= set(pipeline.method_names())
     note = registry.benchmark_fn("force-aware-checked").ranking_note  # type: ignore[attr-defined]
     assert "force-aware-checked" in note and "six" in note
