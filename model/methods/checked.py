@@ -75,7 +75,6 @@ class CheckedMethod:
         self.base = base
         self.candidates_per_grasp = candidates_per_grasp
         self.name = f"{base.name}-checked"
-        self.ranking_note = RANKING_NOTE.format(name=self.name)
 
     def load(self) -> None:
         self.base.load()

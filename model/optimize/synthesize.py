@@ -640,8 +640,7 @@ def synthesize(
             more = make_candidates(obj, layer, m, -g_unit, cfg, rng)
             step = None if report is None else (lambda s, r=report: r(0.96))
             p_more, _ = _optimise_pool(obj, layer, more, g_unit, cfg, obj_pts, obj_nrm, step, False)
-            out_more, r_more = evaluate_candidates(obj, layer, p_more, g_unit, cfg)
-            hold_checked_order(obj, out_more, r_more, score_order(r_more), n, g_unit, cfg)
+            _, r_more = checked_ranking(obj, posed_hands(layer, p_more), g_unit, n, cfg)
             cands, recs = cands + more, recs + r_more
             params = {k: torch.cat([params[k], p_more[k]]) for k in params}
             rounds += 1
