@@ -12,7 +12,8 @@
   selection and the optimiser are the full method's. A cluster's force is then the mean times its
   number of points, so the stability energy still sees where contact is, not how hard.
 
-Both return what ``force_aware.force_aware_grasps`` returns: maps, keypoint selections, the
+Both draw again a grasp whose maps give no keypoint, as the full method does
+(``force_aware.draw_with_keypoints``). Both return what ``force_aware.force_aware_grasps`` returns: maps, keypoint selections, the
 optimiser's result (canonical frame).
 """
 
@@ -28,9 +29,9 @@ import numpy as np
 from forcegrasp.model.force_aware import (
     NoContactPredicted,
     SampledMaps,
-    keypoints_for_maps,
+    draw_with_keypoints,
+    force_keypoints,
     optimise_on_maps,
-    sample_maps,
 )
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
@@ -54,15 +55,22 @@ def with_mean_force(maps: SampledMaps, mean_force_n: float) -> SampledMaps:
     return dataclasses.replace(maps, force=np.full(maps.contact.shape, float(mean_force_n)))
 
 
+def force_free_keypoints(obj: GraspObject, maps: SampledMaps, i: int) -> Any:
+    """The ``no-force`` rule (a ``force_aware.KeypointRule``): the force-free keypoint selection
+    (``keypoints_no_force``) of grasp ``i`` of ``maps``, or None without a contact point."""
+    from forcegrasp.model.keypoints_no_force import select_keypoints_without_forces
+
+    kp = select_keypoints_without_forces(obj.points, obj.normals, maps.contact[i], maps.part[i])
+    return kp if len(kp.parts) else None
+
+
 def keypoints_without_forces(obj: GraspObject, maps: SampledMaps) -> list[Any]:
     """One force-free keypoint selection per grasp of ``maps`` (``keypoints_no_force``); raises
     ``NoContactPredicted`` for a grasp without contact points."""
-    from forcegrasp.model.keypoints_no_force import select_keypoints_without_forces
-
     kps = []
     for i in range(maps.contact.shape[0]):
-        kp = select_keypoints_without_forces(obj.points, obj.normals, maps.contact[i], maps.part[i])
-        if len(kp.parts) == 0:
+        kp = force_free_keypoints(obj, maps, i)
+        if kp is None:
             raise NoContactPredicted.for_grasp(i, maps.contact[i])
         kps.append(kp)
     return kps
@@ -82,8 +90,7 @@ def no_force_grasps(
     if model.config.force_branch:
         raise ValueError("no-force needs a generator trained without the force branch")
     g_mps2 = gravity_from_direction(gravity)
-    maps = sample_maps(model, bins, obj, n, g_mps2, seed)
-    kps = keypoints_without_forces(obj, maps)
+    maps, kps = draw_with_keypoints(model, bins, obj, n, g_mps2, seed, force_free_keypoints)
     return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
 
 
@@ -101,6 +108,14 @@ def avg_force_grasps(
     """``n`` grasps of the ``avg-force`` ablation: the full method on maps whose forces are all
     ``mean_force_n`` newtons."""
     g_mps2 = gravity_from_direction(gravity)
-    maps = with_mean_force(sample_maps(model, bins, obj, n, g_mps2, seed), mean_force_n)
-    kps = keypoints_for_maps(obj, maps, g_mps2)
+    maps, kps = draw_with_keypoints(
+        model,
+        bins,
+        obj,
+        n,
+        g_mps2,
+        seed,
+        force_keypoints(g_mps2),
+        prepare=lambda m: with_mean_force(m, mean_force_n),
+    )
     return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)

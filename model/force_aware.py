@@ -13,6 +13,8 @@ turning back.
 from __future__ import annotations
 
 import os
+import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,26 +80,33 @@ class NoContactPredicted(GenerationFailed):
     """The generator's maps for a grasp have no contact point, so no keypoint can be chosen."""
 
     @classmethod
-    def for_grasp(cls, index: int, contact: np.ndarray) -> NoContactPredicted:
-        """The error for grasp ``index`` whose contact map ``contact (N,)`` gave no keypoint."""
+    def for_grasp(cls, index: int, contact: np.ndarray, redraws: int = 0) -> NoContactPredicted:
+        """The error for grasp ``index`` whose contact map ``contact (N,)`` gave no keypoint, after
+        ``redraws`` fresh draws."""
+        tries = f" after {redraws} redraws" if redraws else ""
         return cls(
-            f"grasp {index}: the generator predicted no contact (largest likelihood "
+            f"grasp {index}: the generator predicted no contact{tries} (largest likelihood "
             f"{float(contact.max()):.3f}); is the checkpoint trained?"
         )
 
 
-def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.ndarray) -> list[Any]:
-    """One keypoint selection per grasp of ``maps``; ``gravity_mps2 (3,)`` the acceleration, m/s^2,
-    canonical frame.
+REDRAW_ROUNDS = 3
+"""A grasp whose sampled maps give no keypoint is drawn again, with a fresh seed, up to this many
+times before the request fails (``draw_with_keypoints``)."""
 
-    Raises ``NoContactPredicted`` when a grasp's maps give no keypoint (no point above the contact
-    threshold), naming the largest contact likelihood the generator predicted."""
+KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
+"""``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
+give no keypoint."""
+
+
+def force_keypoints(gravity_mps2: np.ndarray) -> KeypointRule:
+    """The full method's rule: ``keypoints.select_keypoints`` on a grasp's contact, part and force
+    maps, gravity ``gravity_mps2 (3,)`` m/s^2 (canonical frame); None without a contact point."""
     from forcegrasp.model.keypoints import select_keypoints
 
-    if maps.force is None:
-        raise ValueError("the maps carry no force (a generator without the force branch)")
-    kps = []
-    for i in range(maps.contact.shape[0]):
+    def rule(obj: GraspObject, maps: SampledMaps, i: int) -> Any:
+        if maps.force is None:
+            raise ValueError("the maps carry no force (a generator without the force branch)")
         kp = select_keypoints(
             obj.points,
             obj.normals,
@@ -106,10 +115,78 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
             maps.force[i],
             gravity_mps2=gravity_mps2,
         )
-        if len(kp.parts) == 0:
+        return kp if len(kp.parts) else None
+
+    return rule
+
+
+def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.ndarray) -> list[Any]:
+    """One keypoint selection per grasp of ``maps``; ``gravity_mps2 (3,)`` the acceleration, m/s^2,
+    canonical frame.
+
+    Raises ``NoContactPredicted`` when a grasp's maps give no keypoint (no point above the contact
+    threshold), naming the largest contact likelihood the generator predicted."""
+    rule = force_keypoints(gravity_mps2)
+    kps = []
+    for i in range(maps.contact.shape[0]):
+        kp = rule(obj, maps, i)
+        if kp is None:
             raise NoContactPredicted.for_grasp(i, maps.contact[i])
         kps.append(kp)
     return kps
+
+
+def redraw_seed(seed: int, round_: int) -> int:
+    """The sampling seed of redraw round ``round_`` (1, 2, ...) of a request seeded ``seed``."""
+    return zlib.crc32(f"{int(seed)}:redraw:{int(round_)}".encode())
+
+
+def _with_rows(maps: SampledMaps, rows: list[int], new: SampledMaps) -> SampledMaps:
+    """``maps`` with its grasps ``rows`` replaced by the grasps of ``new`` (``len(rows)`` of them)."""
+    contact, part = maps.contact.copy(), maps.part.copy()
+    contact[rows], part[rows] = new.contact, new.part
+    force = None
+    if maps.force is not None and new.force is not None:
+        force = maps.force.copy()
+        force[rows] = new.force
+    return SampledMaps(contact=contact, part=part, force=force)
+
+
+def draw_with_keypoints(
+    model: ForceAwareGenerator,
+    bins: ForceBins,
+    obj: GraspObject,
+    n: int,
+    gravity_mps2: np.ndarray,
+    seed: int,
+    rule: KeypointRule,
+    prepare: Callable[[SampledMaps], SampledMaps] | None = None,
+    rounds: int = REDRAW_ROUNDS,
+) -> tuple[SampledMaps, list[Any]]:
+    """``n`` grasps' maps (``sample_maps``, then ``prepare`` when given) and their keypoints by
+    ``rule``. A grasp whose maps give no keypoint is drawn again (seed ``redraw_seed(seed, r)`` in
+    round ``r``), up to ``rounds`` times, so that one empty draw does not fail the request; the
+    other grasps keep their first draw. Raises ``NoContactPredicted`` for a grasp still empty after
+    the last round."""
+
+    def draw(k: int, s: int) -> SampledMaps:
+        m = sample_maps(model, bins, obj, k, gravity_mps2, s)
+        return prepare(m) if prepare is not None else m
+
+    maps = draw(n, seed)
+    kps = [rule(obj, maps, i) for i in range(n)]
+    for r in range(1, rounds + 1):
+        empty = [i for i, kp in enumerate(kps) if kp is None]
+        if not empty:
+            break
+        new = draw(len(empty), redraw_seed(seed, r))
+        maps = _with_rows(maps, empty, new)
+        for i in empty:
+            kps[i] = rule(obj, maps, i)
+    for i, kp in enumerate(kps):
+        if kp is None:
+            raise NoContactPredicted.for_grasp(i, maps.contact[i], rounds)
+    return maps, kps
 
 
 def force_aware_grasps(
@@ -123,10 +200,10 @@ def force_aware_grasps(
     optim_config: Any = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
-    ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it)."""
+    ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it). Empty draws are drawn again
+    (``draw_with_keypoints``)."""
     g_mps2 = gravity_from_direction(gravity)
-    maps = sample_maps(model, bins, obj, n, g_mps2, seed)
-    kps = keypoints_for_maps(obj, maps, g_mps2)
+    maps, kps = draw_with_keypoints(model, bins, obj, n, g_mps2, seed, force_keypoints(g_mps2))
     return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
 
 

@@ -7,10 +7,14 @@ import pytest
 import torch
 
 from forcegrasp.model.force_aware import (
+    REDRAW_ROUNDS,
     NoContactPredicted,
     SampledMaps,
+    draw_with_keypoints,
     force_aware_grasps,
+    force_keypoints,
     keypoints_for_maps,
+    redraw_seed,
     sample_maps,
 )
 from forcegrasp.model.force_bins import ForceBins
@@ -126,3 +130,41 @@ def test_maps_without_contact_fail_clearly(box) -> None:
     )
     with pytest.raises(NoContactPredicted, match="largest likelihood 0.080"):
         keypoints_for_maps(box, maps, np.array([0, 0, -9.81]))
+
+
+def test_an_empty_draw_is_drawn_again_and_the_others_keep_theirs(box) -> None:
+    torch.manual_seed(0)
+    model, bins, down = ForceAwareGenerator(SMALL).eval(), ForceBins(), np.array([0, 0, -9.81])
+    full = force_keypoints(down)
+    seen: list[int] = []
+
+    def rule(obj, maps, i):  # grasp 1 of the first draw has no keypoint
+        seen.append(i)
+        return None if len(seen) == 2 else full(obj, maps, i)
+
+    maps, kps = draw_with_keypoints(model, bins, box, 3, down, 5, rule)
+    assert seen == [0, 1, 2, 1]  # only grasp 1 is selected again
+    first = sample_maps(model, bins, box, 3, down, seed=5)
+    again = sample_maps(model, bins, box, 1, down, seed=redraw_seed(5, 1))
+    assert redraw_seed(5, 1) not in (5, redraw_seed(5, 2))
+    for i in (0, 2):
+        np.testing.assert_array_equal(maps.contact[i], first.contact[i])
+        np.testing.assert_array_equal(maps.force[i], first.force[i])
+    np.testing.assert_array_equal(maps.contact[1], again.contact[0])
+    np.testing.assert_array_equal(maps.part[1], again.part[0])
+    np.testing.assert_array_equal(kps[1].parts, full(box, again, 0).parts)
+    assert all(len(k.parts) > 0 for k in kps)
+
+
+def test_a_grasp_empty_in_every_round_fails_clearly(box) -> None:
+    torch.manual_seed(0)
+    model, down = ForceAwareGenerator(SMALL).eval(), np.array([0, 0, -9.81])
+    calls: list[int] = []
+
+    def never(obj, maps, i):
+        calls.append(i)
+        return None if i == 0 else force_keypoints(down)(obj, maps, i)
+
+    with pytest.raises(NoContactPredicted, match=f"grasp 0: .* after {REDRAW_ROUNDS} redraws"):
+        draw_with_keypoints(model, ForceBins(), box, 2, down, 5, never)
+    assert calls == [0, 1] + [0] * REDRAW_ROUNDS
