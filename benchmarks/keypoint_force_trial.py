@@ -1,0 +1,190 @@
+"""Trial: which forces should pick the keypoints? Training objects only (``tune_synth.objects``),
+never HO3D.
+
+The shipped ``force-aware`` generator's per-point forces are small: on the tuning set the summed
+predicted force over the contact points is a few newtons, so no three keypoints can hold the 1 kg
+object of the stability energy and the selection picks the least-bad combination. The ``avg-force``
+ablation's mean force, summed over the same points, is ten or more times larger. This trial keeps
+the generator's maps (same samples: one draw per object rotation, the same seed for every variant)
+and changes only the forces that go into keypoint selection:
+
+- ``pred``: the predicted forces, soft-argmax decoded (the shipped ``force-aware``);
+- ``mean``: every point at the training mean contact force (the ``avg-force`` ablation);
+- ``pred-level``: the predicted forces scaled per grasp so that their mean over the contact points
+  is the training mean contact force: the prediction's distribution at the mean predictor's level;
+- ``expect``: the expected force under the predicted bin probabilities (no soft-argmax);
+- ``pred-unireg`` / ``mean-unireg``: ``pred`` / ``mean`` keypoints, but the optimiser's stage-1
+  registration weights the keypoints equally (the paper's text) instead of by their forces (the
+  authors' code, PROTOCOL.md).
+
+Each grasp is scored as ``tune_synth`` scores (PyBullet 35 steps and 1 s, MuJoCo six directions,
+depth, volume, tray, pad opposition), with the selection's stability energy and keypoint forces.
+
+Run: ``python benchmarks/keypoint_force_trial.py --set full --rotations 3 --variant pred mean --out t.jsonl``;
+``--summarize FILE...`` prints the paired comparison of JSON-lines files instead (grasps matched by
+seed, object and rotation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+import zlib
+
+import numpy as np
+
+VARIANTS = ("pred", "mean", "pred-level", "expect", "pred-unireg", "mean-unireg")
+
+
+def level_forces(force: np.ndarray, contact: np.ndarray, mean_n: float, thr: float) -> np.ndarray:
+    """``force (B, N)`` scaled per row so its mean over points with ``contact > thr`` is ``mean_n``."""
+    out = force.copy()
+    for i in range(force.shape[0]):
+        c = contact[i] > thr
+        s = float(force[i][c].mean()) if c.any() else 0.0
+        if s > 0:
+            out[i] = force[i] * (mean_n / s)
+    return out
+
+
+def paired_summary(rows: list[dict]) -> str:
+    """Means per variant over the grasps that every variant has, and each variant's paired
+    difference from ``pred`` and ``mean`` (percentage points, with the standard error)."""
+    by: dict[str, dict[tuple, dict]] = {}
+    for r in rows:
+        by.setdefault(r["variant"], {})[(r.get("seed"), r["object"], r["rot"])] = r
+    keys = sorted(set.intersection(*(set(v) for v in by.values())), key=str)
+    lines = [f"{len(keys)} grasps in every variant"]
+    for v in sorted(by):
+        s = [by[v][k] for k in keys]
+
+        def m(key: str, rows_: list[dict] = s) -> float:
+            return float(np.mean([float(r[key]) for r in rows_]))
+
+        lines.append(
+            f"{v:12s} disp {m('disp'):.2f} stable {100 * m('stable'):.1f} 1s "
+            f"{100 * m('stable_1s'):.1f} dist {100 * m('dist'):.1f} six {m('six'):.2f} "
+            f"depth {m('depth'):.2f}mm vol {m('vol'):.2f} contact {100 * m('contact'):.1f} "
+            f"kpE {m('kp_energy'):.1f} E=0 {100 * np.mean([r['kp_energy'] < 1e-3 for r in s]):.0f}% "
+            f"kpF(median) {np.median([r['kp_force_n'] for r in s]):.1f}N"
+        )
+    for base in ("pred", "mean"):
+        for v in sorted(by):
+            if v == base or base not in by:
+                continue
+            parts = []
+            for key, scale in (("stable", 100), ("stable_1s", 100), ("dist", 100), ("six", 1)):
+                d = np.array([float(by[v][k][key]) - float(by[base][k][key]) for k in keys])
+                sd = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+                parts.append(f"{key} {scale * d.mean():+.2f} +- {scale * sd:.2f}")
+            lines.append(f"{v:12s} - {base:5s}: " + "  ".join(parts))
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--set", choices=("small", "full"), default="small")
+    ap.add_argument("--rotations", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--variant", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--out", default=None, help="JSON lines of every grasp")
+    ap.add_argument("--summarize", nargs="+", default=None, help="JSON-lines files to compare")
+    args = ap.parse_args()
+    if args.summarize:
+        rows_in = [json.loads(x) for f in args.summarize for x in open(f) if x.strip()]
+        print(paired_summary(rows_in))
+        return 0
+
+    import torch
+
+    torch.set_num_threads(1)
+    sys.path.insert(0, "benchmarks")
+    from tune_synth import objects, summary_line
+
+    from forcegrasp.model.evaluate.benchmark import (
+        gravity_in_file_frame,
+        hands_from_method_output,
+        object_rotations,
+    )
+    from forcegrasp.model.evaluate.humanlike import humanlike_score
+    from forcegrasp.model.evaluate.scoring import score_grasps
+    from forcegrasp.model.force_aware import (
+        checkpoint_path,
+        keypoints_for_maps,
+        optimise_on_maps,
+        sample_maps,
+    )
+    from forcegrasp.model.generator.train import load_checkpoint
+    from forcegrasp.model.gravity import gravity_from_direction
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.keypoints import CONTACT_THRESHOLD
+    from forcegrasp.model.objects import load_object
+    from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
+
+    ck = torch.load(checkpoint_path(), map_location="cpu", weights_only=False)
+    mean_n = float(ck["mean_contact_force_n"])
+    model, bins = load_checkpoint(checkpoint_path())
+    reps = torch.as_tensor(bins.representatives, dtype=torch.float32)
+    layer = HandLayer.default()
+    g = gravity_from_direction(np.array([0.0, 0.0, -1.0]))
+    rows = []
+    for name, src in objects(args.set):
+        for i, r in enumerate(object_rotations(name, args.rotations, args.seed)):
+            obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
+            seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
+            maps = sample_maps(model, bins, obj, 1, g, seed)
+            assert maps.force is not None
+            for v in args.variant:
+                t0 = time.perf_counter()
+                if v in ("pred", "pred-unireg"):
+                    f = maps.force
+                elif v in ("mean", "mean-unireg"):
+                    f = np.full(maps.contact.shape, mean_n)
+                elif v == "pred-level":
+                    f = level_forces(maps.force, maps.contact, mean_n, CONTACT_THRESHOLD)
+                else:  # expect: the same draw again, decoded as an expectation
+                    rot = rotation_to_down(unit_gravity(g))
+                    pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)
+                    nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)
+                    out = model.sample_one_object(
+                        pts, nrm, 1, generator=torch.Generator().manual_seed(int(seed))
+                    )
+                    assert out.force_logits is not None
+                    f = (torch.softmax(out.force_logits, -1) @ reps).numpy().astype(np.float64)
+                m = dataclasses.replace(maps, force=f)
+                kps = keypoints_for_maps(obj, m, g)
+                fit = kps
+                if v.endswith("-unireg"):
+                    fit = [dataclasses.replace(k, forces=np.ones_like(k.forces)) for k in kps]
+                res = optimise_on_maps(obj, m, fit, seed, layer)
+                dt = time.perf_counter() - t0
+                meshes, _ = hands_from_method_output(res.hand)
+                s = score_grasps(meshes[0], obj)[0]
+                h = humanlike_score(meshes[0], obj)
+                row = {
+                    "variant": v, "object": name, "rot": i, "sec": dt,
+                    "disp": s.displacement_cm, "stable": s.stable, "stable_1s": s.stable_1s,
+                    "six": s.six_direction_held, "dist": s.distinction,
+                    "depth": s.penetration_depth_mm, "vol": s.penetration_volume_cm3,
+                    "tray": h.tray, "opp": h.pad_opposition, "contact": s.in_contact,
+                    "kp_energy": kps[0].energy, "kp_force_n": float(np.sum(kps[0].forces)),
+                    "kp_parts": [int(p) for p in kps[0].parts], "seed": args.seed,
+                }  # fmt: skip
+                rows.append(row)
+                print(json.dumps(row), file=sys.stderr, flush=True)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in rows)
+    for v in args.variant:
+        sel = [r for r in rows if r["variant"] == v]
+        e = np.mean([r["kp_energy"] for r in sel])
+        kf = np.median([r["kp_force_n"] for r in sel])
+        print(summary_line(f"{v:12s}", sel) + f" kpE {e:.1f} kpF {kf:.1f}N")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
