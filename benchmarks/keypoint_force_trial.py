@@ -102,15 +102,13 @@ def main() -> int:
 
     torch.set_num_threads(1)
     sys.path.insert(0, "benchmarks")
-    from tune_synth import objects, summary_line
+    from tune_synth import objects, score_row, summary_line
 
     from forcegrasp.model.evaluate.benchmark import (
         gravity_in_file_frame,
         hands_from_method_output,
         object_rotations,
     )
-    from forcegrasp.model.evaluate.humanlike import humanlike_score
-    from forcegrasp.model.evaluate.scoring import score_grasps
     from forcegrasp.model.force_aware import (
         checkpoint_path,
         keypoints_for_maps,
@@ -162,17 +160,14 @@ def main() -> int:
                 res = optimise_on_maps(obj, m, fit, seed, layer)
                 dt = time.perf_counter() - t0
                 meshes, _ = hands_from_method_output(res.hand)
-                s = score_grasps(meshes[0], obj)[0]
-                h = humanlike_score(meshes[0], obj)
-                row = {
-                    "variant": v, "object": name, "rot": i, "sec": dt,
-                    "disp": s.displacement_cm, "stable": s.stable, "stable_1s": s.stable_1s,
-                    "six": s.six_direction_held, "dist": s.distinction,
-                    "depth": s.penetration_depth_mm, "vol": s.penetration_volume_cm3,
-                    "tray": h.tray, "opp": h.pad_opposition, "contact": s.in_contact,
-                    "kp_energy": kps[0].energy, "kp_force_n": float(np.sum(kps[0].forces)),
-                    "kp_parts": [int(p) for p in kps[0].parts], "seed": args.seed,
-                }  # fmt: skip
+                row = {"variant": v, "object": name, "rot": i, "sec": dt}
+                row |= score_row(meshes[0], obj)
+                row |= {
+                    "kp_energy": kps[0].energy,
+                    "kp_force_n": float(np.sum(kps[0].forces)),
+                    "kp_parts": [int(p) for p in kps[0].parts],
+                    "seed": args.seed,
+                }
                 rows.append(row)
                 print(json.dumps(row), file=sys.stderr, flush=True)
     if args.out:

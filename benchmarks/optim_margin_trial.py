@@ -42,15 +42,13 @@ def main() -> int:
 
     torch.set_num_threads(1)
     sys.path.insert(0, "benchmarks")
-    from tune_synth import objects, summary_line
+    from tune_synth import objects, score_row, summary_line
 
     from forcegrasp.model.evaluate.benchmark import (
         gravity_in_file_frame,
         hands_from_method_output,
         object_rotations,
     )
-    from forcegrasp.model.evaluate.humanlike import humanlike_score
-    from forcegrasp.model.evaluate.scoring import score_grasps
     from forcegrasp.model.force_aware import checkpoint_path, force_aware_grasps
     from forcegrasp.model.generator.train import load_checkpoint
     from forcegrasp.model.hand import HandLayer
@@ -72,15 +70,8 @@ def main() -> int:
                 )
                 dt = time.perf_counter() - t0
                 meshes, _ = hands_from_method_output(res.hand)
-                s = score_grasps(meshes[0], obj)[0]
-                h = humanlike_score(meshes[0], obj)
-                row = {
-                    "variant": v, "object": name, "rot": i, "sec": dt,
-                    "disp": s.displacement_cm, "stable": s.stable, "stable_1s": s.stable_1s,
-                    "six": s.six_direction_held, "dist": s.distinction,
-                    "depth": s.penetration_depth_mm, "vol": s.penetration_volume_cm3,
-                    "tray": h.tray, "opp": h.pad_opposition, "contact": s.in_contact,
-                }  # fmt: skip
+                row = {"variant": v, "object": name, "rot": i, "sec": dt}
+                row |= score_row(meshes[0], obj)
                 rows.append(row)
                 print(json.dumps(row), file=sys.stderr, flush=True)
     if args.out:

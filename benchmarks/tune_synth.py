@@ -60,8 +60,6 @@ def main() -> int:
     torch.set_num_threads(1)
     from forcegrasp.commands.benchmark import resolve_method
     from forcegrasp.model.evaluate.benchmark import gravity_in_file_frame, object_rotations
-    from forcegrasp.model.evaluate.humanlike import humanlike_score
-    from forcegrasp.model.evaluate.scoring import score_grasps
     from forcegrasp.model.objects import load_object
 
     fn = resolve_method(args.method)
@@ -99,16 +97,8 @@ def main() -> int:
             from forcegrasp.model.evaluate.benchmark import hands_from_method_output
 
             meshes, _ = hands_from_method_output(out)
-            s = score_grasps(meshes[0], obj, metrics=metrics)[0]
-            h = humanlike_score(meshes[0], obj)
-            row = {
-                "object": name, "rot": i, "sec": dt, "disp": s.displacement_cm,
-                "stable": s.stable, "stable_1s": s.stable_1s, "six": s.six_direction_held,
-                "dist": s.distinction, "depth": s.penetration_depth_mm,
-                "vol": s.penetration_volume_cm3, "tray": h.tray, "opp": h.pad_opposition,
-                "contact": s.in_contact, "type": gtype,
-                "hold": en.get("hold_held"), "hold6": en.get("hold_six_held"),
-            }  # fmt: skip
+            row = {"object": name, "rot": i, "sec": dt} | score_row(meshes[0], obj, metrics)
+            row |= {"type": gtype, "hold": en.get("hold_held"), "hold6": en.get("hold_six_held")}
             rows.append(row)
             mh = meshes[0]
             if args.sheet:
@@ -116,7 +106,7 @@ def main() -> int:
 
                 items.append(hand_object_scene(
                     mh, obj, f"{name} {gtype} {row['disp']:.1f}cm 1s:{int(row['stable_1s'])} "
-                    f"six {row['six']} tray {int(h.tray)} opp {int(h.pad_opposition)}",
+                    f"six {row['six']} tray {int(row['tray'])} opp {int(row['opp'])}",
                 ))  # fmt: skip
             print(json.dumps(row), file=sys.stderr, flush=True)
     if args.sheet:
@@ -130,6 +120,25 @@ def main() -> int:
 
     print(summary_line(args.method, rows))
     return 0
+
+
+def score_row(mesh: object, obj: object, metrics: list[str] | None = None) -> dict:
+    """The scores of one grasp, as every tuning trial records them: PyBullet displacement and
+    stable rates (35 steps, 1 s), MuJoCo six directions, distinction, depth (mm), true volume
+    (cm^3), tray, pad opposition, contact. ``mesh``: one hand mesh of
+    ``benchmark.hands_from_method_output``."""
+    from forcegrasp.model.evaluate.humanlike import humanlike_score
+    from forcegrasp.model.evaluate.scoring import score_grasps
+
+    kw = {} if metrics is None else {"metrics": metrics}
+    s = score_grasps(mesh, obj, **kw)[0]
+    h = humanlike_score(mesh, obj)
+    return {
+        "disp": s.displacement_cm, "stable": s.stable, "stable_1s": s.stable_1s,
+        "six": s.six_direction_held, "dist": s.distinction, "depth": s.penetration_depth_mm,
+        "vol": s.penetration_volume_cm3, "tray": h.tray, "opp": h.pad_opposition,
+        "contact": s.in_contact,
+    }  # fmt: skip
 
 
 def summary_line(label: str, rows: list[dict]) -> str:
