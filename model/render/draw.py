@@ -294,7 +294,7 @@ def _legend(
         cb.ax.tick_params(labelsize=8)
         notes.append("dots: contact points, coloured by normal force")
     elif any(s.contact_points is not None and len(s.contact_points) for s in scenes):
-        notes.append("cyan dots: hand-object contacts (these grasps carry no force map)")
+        notes.append("cyan dots: hand-object contacts (no force map drawn)")
     if any(s.keypoint_points is not None and len(s.keypoint_points) for s in scenes):
         text = "white circles: keypoints"
         if keypoint_max_n > 0:
