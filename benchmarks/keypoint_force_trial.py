@@ -102,7 +102,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     sys.path.insert(0, "benchmarks")
-    from tune_synth import objects, score_row, summary_line
+    from tune_synth import objects, record, score_row, summary_line, write_rows
 
     from forcegrasp.model.evaluate.benchmark import (
         gravity_in_file_frame,
@@ -168,11 +168,8 @@ def main() -> int:
                     "kp_parts": [int(p) for p in kps[0].parts],
                     "seed": args.seed,
                 }
-                rows.append(row)
-                print(json.dumps(row), file=sys.stderr, flush=True)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.writelines(json.dumps(r) + "\n" for r in rows)
+                record(rows, row)
+    write_rows(args.out, rows)
     for v in args.variant:
         sel = [r for r in rows if r["variant"] == v]
         e = np.mean([r["kp_energy"] for r in sel])

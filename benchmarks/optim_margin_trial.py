@@ -11,7 +11,6 @@ Run: ``python benchmarks/optim_margin_trial.py --set small --rotations 2 --varia
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 import zlib
@@ -42,7 +41,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     sys.path.insert(0, "benchmarks")
-    from tune_synth import objects, score_row, summary_line
+    from tune_synth import objects, record, score_row, summary_line, write_rows
 
     from forcegrasp.model.evaluate.benchmark import (
         gravity_in_file_frame,
@@ -72,11 +71,8 @@ def main() -> int:
                 meshes, _ = hands_from_method_output(res.hand)
                 row = {"variant": v, "object": name, "rot": i, "sec": dt}
                 row |= score_row(meshes[0], obj)
-                rows.append(row)
-                print(json.dumps(row), file=sys.stderr, flush=True)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.writelines(json.dumps(r) + "\n" for r in rows)
+                record(rows, row)
+    write_rows(args.out, rows)
     for v in args.variant:
         print(summary_line(f"{v:18s}", [r for r in rows if r["variant"] == v]))
     return 0

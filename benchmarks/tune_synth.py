@@ -99,7 +99,7 @@ def main() -> int:
             meshes, _ = hands_from_method_output(out)
             row = {"object": name, "rot": i, "sec": dt} | score_row(meshes[0], obj, metrics)
             row |= {"type": gtype, "hold": en.get("hold_held"), "hold6": en.get("hold_six_held")}
-            rows.append(row)
+            record(rows, row)
             mh = meshes[0]
             if args.sheet:
                 from forcegrasp.model.render.scene import hand_object_scene
@@ -108,15 +108,11 @@ def main() -> int:
                     mh, obj, f"{name} {gtype} {row['disp']:.1f}cm 1s:{int(row['stable_1s'])} "
                     f"six {row['six']} tray {int(row['tray'])} opp {int(row['opp'])}",
                 ))  # fmt: skip
-            print(json.dumps(row), file=sys.stderr, flush=True)
     if args.sheet:
         from forcegrasp.model.render.draw import contact_sheet
 
         contact_sheet(items, args.sheet, cols=4)
-    if args.out:
-        with open(args.out, "w") as f:
-            for r in rows:
-                f.write(json.dumps(r) + "\n")
+    write_rows(args.out, rows)
 
     print(summary_line(args.method, rows))
     return 0
@@ -139,6 +135,19 @@ def score_row(mesh: object, obj: object, metrics: list[str] | None = None) -> di
         "vol": s.penetration_volume_cm3, "tray": h.tray, "opp": h.pad_opposition,
         "contact": s.in_contact,
     }  # fmt: skip
+
+
+def record(rows: list[dict], row: dict) -> None:
+    """Keep ``row`` and print it as one JSON line on stderr (progress of a long trial)."""
+    rows.append(row)
+    print(json.dumps(row), file=sys.stderr, flush=True)
+
+
+def write_rows(path: str | None, rows: list[dict]) -> None:
+    """Write ``rows`` as JSON lines to ``path`` (nothing when None)."""
+    if path:
+        with open(path, "w") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in rows)
 
 
 def summary_line(label: str, rows: list[dict]) -> str:
