@@ -13,8 +13,8 @@
   number of points, so the stability energy still sees where contact is, not how hard.
 
 Both draw again a grasp whose maps give no keypoint, as the full method does
-(``force_aware.draw_with_keypoints``). Both return what ``force_aware.force_aware_grasps`` returns: maps, keypoint selections, the
-optimiser's result (canonical frame).
+(``force_aware.draw_with_keypoints``). Both return what ``force_aware.force_aware_grasps``
+returns: maps, keypoint selections, the optimiser's result (canonical frame).
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from forcegrasp.model.force_aware import (
-    NoContactPredicted,
     SampledMaps,
     draw_with_keypoints,
     force_keypoints,
+    keypoints_by_rule,
     optimise_on_maps,
 )
 from forcegrasp.model.force_bins import ForceBins
@@ -67,13 +67,7 @@ def force_free_keypoints(obj: GraspObject, maps: SampledMaps, i: int) -> Any:
 def keypoints_without_forces(obj: GraspObject, maps: SampledMaps) -> list[Any]:
     """One force-free keypoint selection per grasp of ``maps`` (``keypoints_no_force``); raises
     ``NoContactPredicted`` for a grasp without contact points."""
-    kps = []
-    for i in range(maps.contact.shape[0]):
-        kp = force_free_keypoints(obj, maps, i)
-        if kp is None:
-            raise NoContactPredicted.for_grasp(i, maps.contact[i])
-        kps.append(kp)
-    return kps
+    return keypoints_by_rule(obj, maps, force_free_keypoints)
 
 
 def no_force_grasps(

@@ -120,13 +120,11 @@ def force_keypoints(gravity_mps2: np.ndarray) -> KeypointRule:
     return rule
 
 
-def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.ndarray) -> list[Any]:
-    """One keypoint selection per grasp of ``maps``; ``gravity_mps2 (3,)`` the acceleration, m/s^2,
-    canonical frame.
+def keypoints_by_rule(obj: GraspObject, maps: SampledMaps, rule: KeypointRule) -> list[Any]:
+    """One keypoint selection per grasp of ``maps`` by ``rule``, with no redraw.
 
     Raises ``NoContactPredicted`` when a grasp's maps give no keypoint (no point above the contact
     threshold), naming the largest contact likelihood the generator predicted."""
-    rule = force_keypoints(gravity_mps2)
     kps = []
     for i in range(maps.contact.shape[0]):
         kp = rule(obj, maps, i)
@@ -134,6 +132,12 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
             raise NoContactPredicted.for_grasp(i, maps.contact[i])
         kps.append(kp)
     return kps
+
+
+def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.ndarray) -> list[Any]:
+    """``keypoints_by_rule`` with the full method's rule; ``gravity_mps2 (3,)`` the acceleration,
+    m/s^2, canonical frame."""
+    return keypoints_by_rule(obj, maps, force_keypoints(gravity_mps2))
 
 
 def redraw_seed(seed: int, round_: int) -> int:
