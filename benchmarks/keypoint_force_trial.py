@@ -115,15 +115,14 @@ def main() -> int:
         optimise_on_maps,
         sample_maps,
     )
-    from forcegrasp.model.generator.train import load_checkpoint
+    from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
     from forcegrasp.model.gravity import gravity_from_direction
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.keypoints import CONTACT_THRESHOLD
     from forcegrasp.model.objects import load_object
     from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 
-    ck = torch.load(checkpoint_path(), map_location="cpu", weights_only=False)
-    mean_n = float(ck["mean_contact_force_n"])
+    mean_n = float(checkpoint_info(checkpoint_path()).mean_contact_force_n)
     model, bins = load_checkpoint(checkpoint_path())
     reps = torch.as_tensor(bins.representatives, dtype=torch.float32)
     layer = HandLayer.default()
