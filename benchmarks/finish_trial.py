@@ -1,0 +1,127 @@
+"""Trial: the closing stage (``optimize.closing.close_hand``) as a final stage after the
+keypoint-guided optimiser of the generator methods. Training objects only (``tune_synth.objects``),
+never HO3D.
+
+Issue 11 asks whether the synthesizer's closing step, run after the optimiser, makes the generator's
+grasps hold. The optimiser's grasps barely touch (about 0.3 mm deepest vertex): the kind of grasp on
+which the closing trial (``results/closing_trial``) measured its one clear gain. For each object
+rotation one generator draw is made; its keypoints are chosen with the predicted forces (``pred``,
+the shipped ``force-aware``) and with the training mean force (``mean``, the ``avg-force``
+ablation); each is optimised once, scored, then closed with each closing setting and scored again,
+so every comparison is paired on the same optimised hand.
+
+Closing settings (``--close NAME=key=value,...``; default ``c3``): ``c3`` the synthesizer's stage as
+it is (four fingers, 3 mm target depth); ``c2`` a 2 mm target.
+
+Run: ``python benchmarks/finish_trial.py --set full --rotations 3 --out t.jsonl`` (``--shard 0/2``
+runs every second object rotation, for two processes); ``--summarize FILE...`` prints the paired
+comparison (``keypoint_force_trial.paired_summary``, base ``pred``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import zlib
+
+import numpy as np
+
+CLOSINGS = {"c3": {}, "c2": {"target_depth_m": 0.002}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--set", choices=("small", "full"), default="small")
+    ap.add_argument("--rotations", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean"))
+    ap.add_argument("--close", nargs="+", default=["c3"], choices=sorted(CLOSINGS))
+    ap.add_argument("--shard", default="0/1", help="i/n: run the object rotations k with k % n == i")
+    ap.add_argument("--out", default=None, help="JSON lines of every grasp")
+    ap.add_argument("--summarize", nargs="+", default=None, help="JSON-lines files to compare")
+    args = ap.parse_args()
+    sys.path.insert(0, "benchmarks")
+    if args.summarize:
+        from keypoint_force_trial import paired_summary
+
+        rows_in = [json.loads(x) for f in args.summarize for x in open(f) if x.strip()]
+        print(paired_summary(rows_in))
+        return 0
+
+    import torch
+
+    torch.set_num_threads(1)
+    from tune_synth import objects, record, score_row, summary_line, write_rows
+
+    from forcegrasp.model.evaluate.benchmark import (
+        gravity_in_file_frame,
+        hands_from_method_output,
+        object_rotations,
+    )
+    from forcegrasp.model.force_aware import (
+        checkpoint_path,
+        keypoints_for_maps,
+        optimise_on_maps,
+        sample_maps,
+    )
+    from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
+    from forcegrasp.model.gravity import gravity_from_direction
+    from forcegrasp.model.hand import HandLayer
+    from forcegrasp.model.objects import load_object
+    from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
+    from forcegrasp.model.optimize.optimizer import pose_argument
+
+    shard, n_shards = (int(x) for x in args.shard.split("/"))
+    mean_n = float(checkpoint_info(checkpoint_path()).mean_contact_force_n)
+    model, bins = load_checkpoint(checkpoint_path())
+    layer = HandLayer.default()
+    g = gravity_from_direction(np.array([0.0, 0.0, -1.0]))
+    rows: list[dict] = []
+    k = -1
+    for name, src in objects(args.set):
+        for i, r in enumerate(object_rotations(name, args.rotations, args.seed)):
+            k += 1
+            if k % n_shards != shard:
+                continue
+            obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
+            seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
+            maps = sample_maps(model, bins, obj, 1, g, seed)
+            assert maps.force is not None
+            for fv in args.forces:
+                f = maps.force if fv == "pred" else np.full(maps.contact.shape, mean_n)
+                m = type(maps)(contact=maps.contact, part=maps.part, force=f)
+                t0 = time.perf_counter()
+                kps = keypoints_for_maps(obj, m, g)
+                res = optimise_on_maps(obj, m, kps, seed, layer)
+                dt = time.perf_counter() - t0
+                meshes, _ = hands_from_method_output(res.hand)
+                base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,
+                        "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
+                record(rows, {"variant": fv, "sec": dt} | base | score_row(meshes[0], obj))
+                params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,
+                          "transl": res.transl, "betas": res.betas}  # fmt: skip
+                for c in args.close:
+                    t1 = time.perf_counter()
+                    ch = close_hand(params, obj, layer, ClosingConfig(**CLOSINGS[c]))
+                    with torch.no_grad():
+                        out = layer(
+                            global_orient=ch.global_orient,
+                            hand_pose=pose_argument(layer, ch.hand_pose),
+                            betas=ch.betas,
+                            transl=ch.transl,
+                        )
+                    meshes_c, _ = hands_from_method_output(out)
+                    row = {"variant": f"{fv}-{c}", "sec": dt + time.perf_counter() - t1}
+                    row |= base | score_row(meshes_c[0], obj)
+                    row |= {"close_failed": ch.failed[0], "close_stops": ",".join(ch.stops[0])}
+                    record(rows, row)
+    write_rows(args.out, rows)
+    for v in sorted({r["variant"] for r in rows}):
+        print(summary_line(f"{v:10s}", [r for r in rows if r["variant"] == v]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
