@@ -21,6 +21,7 @@ comparison (``keypoint_force_trial.paired_summary``, base ``pred``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -30,6 +31,18 @@ import numpy as np
 
 CLOSINGS = {"c3": {}, "c2": {"target_depth_m": 0.002}}
 
+# Fits: (keypoint target offset along the outward normal, metres; OptimConfig fields). ``base`` is the
+# shipped optimiser (the paper's r = 5 mm, w_kp 0.2); smaller offsets pull the keypoint parts' centres
+# closer to the surface, a squeeze at the keypoints only (the parts that carry the forces).
+FITS: dict[str, tuple[float, dict]] = {
+    "base": (0.005, {}),
+    "kp1": (0.005, {"w_kp": 1.0}),
+    "off3": (0.003, {}),
+    "off3-kp1": (0.003, {"w_kp": 1.0}),
+    "off2-kp1": (0.002, {"w_kp": 1.0}),
+    "off1-kp1": (0.001, {"w_kp": 1.0}),
+}
+
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
@@ -37,8 +50,11 @@ def main() -> int:
     ap.add_argument("--rotations", type=int, default=2)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean"))
-    ap.add_argument("--close", nargs="+", default=["c3"], choices=sorted(CLOSINGS))
-    ap.add_argument("--shard", default="0/1", help="i/n: run the object rotations k with k % n == i")
+    ap.add_argument("--close", nargs="*", default=["c3"], choices=sorted(CLOSINGS))
+    ap.add_argument("--fit", nargs="+", default=["base"], choices=list(FITS))
+    ap.add_argument(
+        "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
+    )
     ap.add_argument("--out", default=None, help="JSON lines of every grasp")
     ap.add_argument("--summarize", nargs="+", default=None, help="JSON-lines files to compare")
     args = ap.parse_args()
@@ -70,6 +86,7 @@ def main() -> int:
     from forcegrasp.model.gravity import gravity_from_direction
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.objects import load_object
+    from forcegrasp.model.optimize import OptimConfig
     from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
     from forcegrasp.model.optimize.optimizer import pose_argument
 
@@ -89,17 +106,22 @@ def main() -> int:
             seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
             maps = sample_maps(model, bins, obj, 1, g, seed)
             assert maps.force is not None
-            for fv in args.forces:
+            for fv, fit in ((fv, fit) for fv in args.forces for fit in args.fit):
                 f = maps.force if fv == "pred" else np.full(maps.contact.shape, mean_n)
                 m = type(maps)(contact=maps.contact, part=maps.part, force=f)
+                offset_m, kw = FITS[fit]
                 t0 = time.perf_counter()
-                kps = keypoints_for_maps(obj, m, g)
-                res = optimise_on_maps(obj, m, kps, seed, layer)
+                kps = [
+                    dataclasses.replace(kp, targets=kp.centres + offset_m * kp.normals)
+                    for kp in keypoints_for_maps(obj, m, g)
+                ]
+                res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
                 dt = time.perf_counter() - t0
                 meshes, _ = hands_from_method_output(res.hand)
+                name_v = fv if fit == "base" else f"{fv}-{fit}"
                 base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,
                         "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
-                record(rows, {"variant": fv, "sec": dt} | base | score_row(meshes[0], obj))
+                record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
                 params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,
                           "transl": res.transl, "betas": res.betas}  # fmt: skip
                 for c in args.close:
@@ -113,7 +135,7 @@ def main() -> int:
                             transl=ch.transl,
                         )
                     meshes_c, _ = hands_from_method_output(out)
-                    row = {"variant": f"{fv}-{c}", "sec": dt + time.perf_counter() - t1}
+                    row = {"variant": f"{name_v}-{c}", "sec": dt + time.perf_counter() - t1}
                     row |= base | score_row(meshes_c[0], obj)
                     row |= {"close_failed": ch.failed[0], "close_stops": ",".join(ch.stops[0])}
                     record(rows, row)
