@@ -37,6 +37,8 @@ CLOSINGS = {"c3": {}, "c2": {"target_depth_m": 0.002}}
 FITS: dict[str, tuple[float, dict]] = {
     "base": (0.005, {}),
     "kp1": (0.005, {"w_kp": 1.0}),
+    "kp2": (0.005, {"w_kp": 2.0}),
+    "kp3": (0.005, {"w_kp": 3.0}),
     "off3": (0.003, {}),
     "off3-kp1": (0.003, {"w_kp": 1.0}),
     "off2-kp1": (0.002, {"w_kp": 1.0}),
