@@ -32,7 +32,7 @@ import numpy as np
 CLOSINGS = {"c3": {}, "c2": {"target_depth_m": 0.002}}
 
 # Fits: (keypoint target offset along the outward normal, metres; OptimConfig fields). ``base`` is the
-# shipped optimiser (the paper's r = 5 mm, w_kp 0.2); smaller offsets pull the keypoint parts' centres
+# paper's optimiser (r = 5 mm, w_kp 0.2; before 2026-12-24 the shipped one); smaller offsets pull the keypoint parts' centres
 # closer to the surface, a squeeze at the keypoints only (the parts that carry the forces).
 FITS: dict[str, tuple[float, dict]] = {
     "base": (0.005, {}),
