@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from generator_configs import TINY_GENERATOR
 
 from forcegrasp.model.ablations import (
     avg_force_grasps,
@@ -16,7 +17,7 @@ from forcegrasp.model.ablations import (
 )
 from forcegrasp.model.force_aware import SampledMaps, sample_maps
 from forcegrasp.model.force_bins import ForceBins
-from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.generator.train import save_checkpoint
 from forcegrasp.model.keypoints_no_force import select_keypoints_without_forces
 from forcegrasp.model.methods import registry
@@ -26,8 +27,7 @@ from forcegrasp.model.objects import load_object
 from forcegrasp.model.objects.primitives import make_shape
 from forcegrasp.model.optimize import OptimConfig
 
-SMALL = GeneratorConfig(hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16)))
-NO_FORCE = dataclasses.replace(SMALL, force_branch=False)
+NO_FORCE = dataclasses.replace(TINY_GENERATOR, force_branch=False)
 FAST = OptimConfig(stage2_steps=20, stage3_steps=10, min_steps=5)
 
 
@@ -92,7 +92,7 @@ def test_mean_force_maps_replace_every_force() -> None:
 
 def test_avg_force_keypoints_carry_the_mean_times_their_points(box) -> None:
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL).eval()
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
     maps, kps, res = avg_force_grasps(
         model, ForceBins(), 0.25, box, 2, np.array([0, 0, -1.0]), seed=0, optim_config=FAST
     )
@@ -121,7 +121,9 @@ def test_no_force_grasps_use_force_free_keypoints(box) -> None:
         assert kp.parts.tolist() == want.parts.tolist() and np.all(kp.forces == 0)
     assert np.isfinite(res.losses["total"]).all()
     with pytest.raises(ValueError, match="without the force branch"):
-        no_force_grasps(ForceAwareGenerator(SMALL), ForceBins(), box, 1, np.array([0, 0, -1.0]), 0)
+        no_force_grasps(
+            ForceAwareGenerator(TINY_GENERATOR), ForceBins(), box, 1, np.array([0, 0, -1.0]), 0
+        )
 
 
 def _isolated_registry(monkeypatch) -> None:
@@ -146,7 +148,7 @@ def test_ablations_are_registered_only_with_their_checkpoints(tmp_path, monkeypa
     registry.register_ablations()
     assert {"no-force", "no-force-checked"} <= set(registry.method_names())
     assert not {"avg-force", "avg-force-checked"} & set(registry.method_names())
-    save_checkpoint(tmp_path / "fa.pt", ForceAwareGenerator(SMALL), ForceBins(), None, 0.3)
+    save_checkpoint(tmp_path / "fa.pt", ForceAwareGenerator(TINY_GENERATOR), ForceBins(), None, 0.3)
     monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(tmp_path / "fa.pt"))
     registry.register_ablations()
     assert {"avg-force", "no-force", "avg-force-checked"} <= set(registry.method_names())
@@ -154,7 +156,7 @@ def test_ablations_are_registered_only_with_their_checkpoints(tmp_path, monkeypa
 
 def test_methods_refuse_the_wrong_checkpoints(tmp_path, monkeypatch) -> None:
     torch.manual_seed(0)
-    save_checkpoint(tmp_path / "full_no_mean.pt", ForceAwareGenerator(SMALL), ForceBins())
+    save_checkpoint(tmp_path / "full_no_mean.pt", ForceAwareGenerator(TINY_GENERATOR), ForceBins())
     monkeypatch.setenv("FORCEGRASP_NO_FORCE_CHECKPOINT", str(tmp_path / "full_no_mean.pt"))
     with pytest.raises(MethodUnavailable, match="has a force branch"):
         NoForceMethod().load()
@@ -172,7 +174,7 @@ def test_pipeline_serves_both_ablations(tmp_path, monkeypatch, box) -> None:
     _isolated_registry(monkeypatch)
     torch.manual_seed(0)
     save_checkpoint(tmp_path / "nf.pt", ForceAwareGenerator(NO_FORCE), ForceBins())
-    save_checkpoint(tmp_path / "fa.pt", ForceAwareGenerator(SMALL), ForceBins(), None, 0.3)
+    save_checkpoint(tmp_path / "fa.pt", ForceAwareGenerator(TINY_GENERATOR), ForceBins(), None, 0.3)
     monkeypatch.setenv("FORCEGRASP_NO_FORCE_CHECKPOINT", str(tmp_path / "nf.pt"))
     monkeypatch.setenv("FORCEGRASP_GENERATOR_CHECKPOINT", str(tmp_path / "fa.pt"))
     registry.register_ablations()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from generator_configs import TINY_GENERATOR
 
 from forcegrasp.model.force_aware import (
     KEYPOINT_WEIGHT,
@@ -21,14 +22,12 @@ from forcegrasp.model.force_aware import (
     sample_maps,
 )
 from forcegrasp.model.force_bins import ForceBins
-from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.methods.force_aware import ForceAwareMethod
 from forcegrasp.model.objects import load_object
 from forcegrasp.model.objects.frame import rotation_to_down
 from forcegrasp.model.objects.primitives import make_shape
 from forcegrasp.model.optimize import OptimConfig
-
-SMALL = GeneratorConfig(hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16)))
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +46,7 @@ def test_rotation_takes_gravity_to_minus_z(g) -> None:
 
 def test_sample_maps_shapes_ranges_and_seed(box) -> None:
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL).eval()
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
     a = sample_maps(model, ForceBins(), box, 3, np.array([0, 0, -9.81]), seed=5)
     b = sample_maps(model, ForceBins(), box, 3, np.array([0, 0, -9.81]), seed=5)
     assert a.contact.shape == a.force.shape == a.part.shape == (3, 512)
@@ -61,7 +60,7 @@ def test_sample_maps_turns_the_points_so_that_gravity_is_minus_z(box) -> None:
     """The network was trained with gravity -z: the maps for gravity g are the network's maps of
     the points turned by ``rotation_to_down(g)``, and another gravity gives other maps."""
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL).eval()
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
     g = np.array([0.3, -0.5, 0.2])
     got = sample_maps(model, ForceBins(), box, 2, 9.81 * g, seed=4)
     rot = rotation_to_down(g / np.linalg.norm(g))
@@ -76,7 +75,7 @@ def test_sample_maps_turns_the_points_so_that_gravity_is_minus_z(box) -> None:
 
 def test_full_method_chains_maps_keypoints_and_optimiser(box) -> None:
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL).eval()
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
     cfg = OptimConfig(stage2_steps=20, stage3_steps=10, min_steps=5)
     maps, kps, res = force_aware_grasps(
         model, ForceBins(), box, 2, np.array([0, 0, -1.0]), seed=0, optim_config=cfg
@@ -94,7 +93,7 @@ def test_generator_methods_optimise_with_their_keypoint_weight(box) -> None:
     with the keypoint weight ``KEYPOINT_WEIGHT`` (not the paper's 0.2), and that weight changes the
     fitted hand."""
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL).eval()
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
     g = np.array([0.0, 0.0, -9.81])
     maps, kps = draw_with_keypoints(model, ForceBins(), box, 1, g, 0, force_keypoints(g))
     cfg = method_optim_config()
@@ -154,7 +153,11 @@ def test_maps_without_contact_fail_clearly(box) -> None:
 
 def test_an_empty_draw_is_drawn_again_and_the_others_keep_theirs(box) -> None:
     torch.manual_seed(0)
-    model, bins, down = ForceAwareGenerator(SMALL).eval(), ForceBins(), np.array([0, 0, -9.81])
+    model, bins, down = (
+        ForceAwareGenerator(TINY_GENERATOR).eval(),
+        ForceBins(),
+        np.array([0, 0, -9.81]),
+    )
     full = force_keypoints(down)
     seen: list[int] = []
 
@@ -178,7 +181,7 @@ def test_an_empty_draw_is_drawn_again_and_the_others_keep_theirs(box) -> None:
 
 def test_a_grasp_empty_in_every_round_fails_clearly(box) -> None:
     torch.manual_seed(0)
-    model, down = ForceAwareGenerator(SMALL).eval(), np.array([0, 0, -9.81])
+    model, down = ForceAwareGenerator(TINY_GENERATOR).eval(), np.array([0, 0, -9.81])
     calls: list[int] = []
 
     def never(obj, maps, i):

@@ -14,19 +14,18 @@ import httpx
 import pytest
 import torch
 import trimesh
+from generator_configs import TINY_GENERATOR
 from test_service_harness import REPO, Server, mesh_files
 
 from forcegrasp.model.force_bins import ForceBins
-from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.generator.train import save_checkpoint
-
-SMALL = GeneratorConfig(hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16)))
 
 
 @pytest.fixture(scope="module")
 def no_contact_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL)
+    model = ForceAwareGenerator(TINY_GENERATOR)
     last = model.contact_vae.dec[-1]
     with torch.no_grad():  # logit -30 at every point: contact likelihood 1e-13
         last.weight.zero_()

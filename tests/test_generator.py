@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from generator_configs import TINY_GENERATOR
 
 from forcegrasp.model.data.samples import LabelledSample, load_samples, save_samples
 from forcegrasp.model.force_bins import ForceBins
-from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.generator.pointnet2 import ball_query, farthest_point_sample
 from forcegrasp.model.generator.train import (
     TrainConfig,
@@ -16,8 +17,6 @@ from forcegrasp.model.generator.train import (
     save_checkpoint,
     train_generator,
 )
-
-SMALL = GeneratorConfig(hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16)))
 
 
 def _sphere_sample(seed: int, n: int = 256) -> LabelledSample:
@@ -51,7 +50,7 @@ def test_fps_and_ball_query_shapes_and_properties() -> None:
 
 def test_forward_and_sample_shapes_and_ranges() -> None:
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL)
+    model = ForceAwareGenerator(TINY_GENERATOR)
     s = _sphere_sample(0)
     p = torch.as_tensor(s.points)[None].repeat(2, 1, 1)
     n = torch.as_tensor(s.normals)[None].repeat(2, 1, 1)
@@ -69,7 +68,7 @@ def test_forward_and_sample_shapes_and_ranges() -> None:
 
 def test_training_reduces_loss_and_checkpoint_round_trip(tmp_path) -> None:
     samples = [_sphere_sample(i) for i in range(4)]
-    res = train_generator(samples, TrainConfig(epochs=30, batch_size=4, lr=3e-3), SMALL)
+    res = train_generator(samples, TrainConfig(epochs=30, batch_size=4, lr=3e-3), TINY_GENERATOR)
     first, last = res.history[0], res.history[-1]
     assert last["part"] < 0.7 * first["part"], (first, last)
     assert last["contact"] < first["contact"] and last["loss"] < first["loss"], (first, last)
@@ -92,7 +91,7 @@ def test_cross_entropy_force_loss_learns_the_bins() -> None:
 
     def force_ratio(kind: str) -> float:
         cfg = TrainConfig(epochs=30, batch_size=4, lr=3e-3, weights=LossWeights(force_loss=kind))
-        hist = train_generator(samples, cfg, SMALL).history
+        hist = train_generator(samples, cfg, TINY_GENERATOR).history
         return hist[-1]["force"] / hist[0]["force"]
 
     ce, l1 = force_ratio("ce"), force_ratio("l1")
@@ -104,15 +103,17 @@ def test_unknown_force_loss_is_refused() -> None:
 
     with pytest.raises(ValueError, match="force_loss"):
         train_generator(
-            [_sphere_sample(0)], TrainConfig(epochs=1, weights=LossWeights(force_loss="l2")), SMALL
+            [_sphere_sample(0)],
+            TrainConfig(epochs=1, weights=LossWeights(force_loss="l2")),
+            TINY_GENERATOR,
         )
 
 
 def test_training_is_deterministic_for_a_seed() -> None:
     samples = [_sphere_sample(i) for i in range(2)]
     cfg = TrainConfig(epochs=2, batch_size=2, seed=7)
-    h1 = train_generator(samples, cfg, SMALL).history
-    h2 = train_generator(samples, cfg, SMALL).history
+    h1 = train_generator(samples, cfg, TINY_GENERATOR).history
+    h2 = train_generator(samples, cfg, TINY_GENERATOR).history
     assert h1 == h2
 
 

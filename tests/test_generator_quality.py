@@ -11,16 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from generator_configs import TINY_GENERATOR
 
 from forcegrasp.model.force_bins import ForceBins
-from forcegrasp.model.generator import ForceAwareGenerator, GeneratorConfig, PointNet2Config
+from forcegrasp.model.generator import ForceAwareGenerator
 from forcegrasp.model.generator.train import save_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import generator_quality as gq  # noqa: E402
 
-SMALL = GeneratorConfig(hidden=32, pointnet=PointNet2Config(sa1=(64, 0.2, 16), sa2=(16, 0.4, 16)))
 HELD_OUT = "014_lemon"  # one of the seed data's objects
 DATA = {"train_samples": 1, "val_samples": 1, "train_objects": 1, "val_objects": [HELD_OUT]}
 
@@ -66,7 +66,7 @@ def _args(ckpt: Path, out: Path) -> list[str]:
 def test_a_small_run_on_the_seed_data(tmp_path) -> None:
     torch.manual_seed(0)
     ckpt = tmp_path / "g.pt"
-    save_checkpoint(ckpt, ForceAwareGenerator(SMALL), ForceBins(), None, 0.3, data=DATA)
+    save_checkpoint(ckpt, ForceAwareGenerator(TINY_GENERATOR), ForceBins(), None, 0.3, data=DATA)
     assert gq.main([*_args(ckpt, tmp_path / "out"), "--posterior"]) == 0
     res = json.loads((tmp_path / "out" / "generator_quality.json").read_text())
     assert res["held_out_objects"] == [HELD_OUT] and res["held_out_from"] == "checkpoint"
@@ -97,7 +97,7 @@ def test_a_small_run_on_the_seed_data(tmp_path) -> None:
 def test_a_no_force_checkpoint_gets_no_force_error(tmp_path) -> None:
     torch.manual_seed(0)
     ckpt = tmp_path / "nf.pt"
-    cfg = dataclasses.replace(SMALL, force_branch=False)
+    cfg = dataclasses.replace(TINY_GENERATOR, force_branch=False)
     save_checkpoint(ckpt, ForceAwareGenerator(cfg), ForceBins(), None, 0.3, data=DATA)
     assert gq.main([*_args(ckpt, tmp_path / "out"), "--relabel", "1"]) == 0
     res = json.loads((tmp_path / "out" / "generator_quality.json").read_text())
