@@ -32,7 +32,7 @@ import numpy as np
 CLOSINGS = {"c3": {}, "c2": {"target_depth_m": 0.002}}
 
 # Fits: (keypoint target offset along the outward normal, metres; OptimConfig fields). ``base`` is the
-# paper's optimiser (r = 5 mm, w_kp 0.2; before 2026-12-24 the shipped one); smaller offsets pull the keypoint parts' centres
+# paper's optimiser (r = 5 mm, w_kp 0.2), the shipped one; smaller offsets pull the keypoint parts' centres
 # closer to the surface, a squeeze at the keypoints only (the parts that carry the forces).
 FITS: dict[str, tuple[float, dict]] = {
     "base": (0.005, {}),
@@ -40,8 +40,6 @@ FITS: dict[str, tuple[float, dict]] = {
     "kp2": (0.005, {"w_kp": 2.0}),
     "kp3": (0.005, {"w_kp": 3.0}),
     "kp5": (0.005, {"w_kp": 5.0}),
-    "kp3-cap10": (0.005, {"w_kp": 3.0, "w_depth_cap": 10.0}),
-    "kp3-cap50": (0.005, {"w_kp": 3.0, "w_depth_cap": 50.0}),
     "off3": (0.003, {}),
     "off3-kp1": (0.003, {"w_kp": 1.0}),
     "off2-kp1": (0.002, {"w_kp": 1.0}),

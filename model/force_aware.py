@@ -90,24 +90,6 @@ class NoContactPredicted(GenerationFailed):
         )
 
 
-KEYPOINT_WEIGHT = 3.0
-"""The keypoint term's weight (``OptimConfig.w_kp``) in the generator methods' optimiser; the paper
-uses 0.2. Measured on training objects only (``benchmarks/results/finish_trial``, paired on the
-same generator draws): at 0.2 the penetration and contact terms leave the hand barely touching; the
-keypoints pull the parts that carry the forces into the object. 1.0 held better than 0.2 on three
-sets of 80 grasps, 3.0 better than 1.0 on two (stable, stable at 1 s, six directions, distinction,
-each by 1.5-1.8 standard errors), 5.0 no better than 3.0 and deeper. The cost: the deepest hand
-vertex about 1.2 mm deeper than at 1.0 (3-4 mm on average)."""
-
-
-def method_optim_config() -> Any:
-    """The optimiser settings of ``force-aware`` and its ablations: the paper's ``OptimConfig``
-    with the keypoint weight ``KEYPOINT_WEIGHT``."""
-    from forcegrasp.model.optimize import OptimConfig
-
-    return OptimConfig().with_(w_kp=KEYPOINT_WEIGHT)
-
-
 REDRAW_ROUNDS = 3
 """A grasp whose sampled maps give no keypoint is drawn again, with a fresh seed, up to this many
 times before the request fails (``draw_with_keypoints``)."""
@@ -237,21 +219,14 @@ def optimise_on_maps(
     layer: Any = None,
     optim_config: Any = None,
 ) -> Any:
-    """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp),
-    under ``optim_config`` (None: ``method_optim_config()``); maps without force (``maps.force``
-    None) go in with zero force (the optimiser's losses do not read the force map; the keypoints
-    carry what forces there are)."""
+    """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp);
+    maps without force (``maps.force`` None) go in with zero force (the optimiser's losses do not
+    read the force map; the keypoints carry what forces there are)."""
     from forcegrasp.model.optimize import optimize_grasp
 
     b = maps.contact.shape[0]
     force = maps.force if maps.force is not None else np.zeros_like(maps.contact)
     per_grasp = [(maps.contact[i], maps.part[i], force[i]) for i in range(b)]
     return optimize_grasp(
-        obj,
-        per_grasp,
-        kps,
-        layer=layer,
-        batch_size=b,
-        seed=seed,
-        config=optim_config if optim_config is not None else method_optim_config(),
+        obj, per_grasp, kps, layer=layer, batch_size=b, seed=seed, config=optim_config
     )

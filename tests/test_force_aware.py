@@ -8,7 +8,6 @@ import torch
 from generator_configs import TINY_GENERATOR
 
 from forcegrasp.model.force_aware import (
-    KEYPOINT_WEIGHT,
     REDRAW_ROUNDS,
     NoContactPredicted,
     SampledMaps,
@@ -16,8 +15,6 @@ from forcegrasp.model.force_aware import (
     force_aware_grasps,
     force_keypoints,
     keypoints_for_maps,
-    method_optim_config,
-    optimise_on_maps,
     redraw_seed,
     sample_maps,
 )
@@ -86,23 +83,6 @@ def test_full_method_chains_maps_keypoints_and_optimiser(box) -> None:
         assert set(np.asarray(kp.parts).tolist()) <= set(maps.part[i].tolist())
     assert np.isfinite(res.losses["total"]).all()
     assert torch.isfinite(res.hand.vertices).all()
-
-
-def test_generator_methods_optimise_with_their_keypoint_weight(box) -> None:
-    """``optimise_on_maps`` without a config runs ``method_optim_config()``: the paper's settings
-    with the keypoint weight ``KEYPOINT_WEIGHT`` (not the paper's 0.2), and that weight changes the
-    fitted hand."""
-    torch.manual_seed(0)
-    model = ForceAwareGenerator(TINY_GENERATOR).eval()
-    g = np.array([0.0, 0.0, -9.81])
-    maps, kps = draw_with_keypoints(model, ForceBins(), box, 1, g, 0, force_keypoints(g))
-    cfg = method_optim_config()
-    assert cfg == OptimConfig().with_(w_kp=KEYPOINT_WEIGHT) and cfg.w_kp != OptimConfig().w_kp
-    default = optimise_on_maps(box, maps, kps, seed=0)
-    explicit = optimise_on_maps(box, maps, kps, seed=0, optim_config=cfg)
-    paper = optimise_on_maps(box, maps, kps, seed=0, optim_config=OptimConfig())
-    np.testing.assert_allclose(default.hand.vertices, explicit.hand.vertices, atol=1e-6)
-    assert (default.hand.vertices - paper.hand.vertices).abs().max() > 1e-4
 
 
 def test_pipeline_serves_force_aware_from_a_checkpoint(tiny_force_aware, box) -> None:

@@ -38,9 +38,6 @@ class OptimConfig:
         optimise_betas: stage 3 also optimises the 10 shape coefficients (the paper: min over beta, theta).
         inside_test: add the hand-inside test at object points to the penetration term.
         pene_sdf_margin_m: hand vertices count as penetrating when the object SDF is below ``-margin``.
-        w_depth_cap, depth_cap_m: weight of an extra penetration term (ours; 0: off, the paper) that
-            counts only what hand vertices sink beyond ``depth_cap_m`` (sum over vertices, metres,
-            scaled as the penetration term), so a heavy keypoint term cannot push parts deep.
         kp_scale_per_m2, pene_scale_per_m: unit scales (see below).
         stage2_transl_lr_scale: the translation's learning rate is the stage lr times this (the paper's
             lr suits radians; 5e-2 m steps would throw the hand off the object).
@@ -69,8 +66,6 @@ class OptimConfig:
     optimise_betas: bool = True
     inside_test: bool = True
     pene_sdf_margin_m: float = 0.0
-    w_depth_cap: float = 0.0
-    depth_cap_m: float = 0.004
     # Loss scales. The paper's losses are sums over metres (keypoint), contact values, and penetration
     # depths; these turn metre-valued terms into roughly unit-sized ones so the paper's weights balance.
     kp_scale_per_m2: float = 1.0e4

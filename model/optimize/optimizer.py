@@ -315,7 +315,6 @@ def stage3_terms(
     contact = L.contact_loss_at(L.distances_to(obj_points, out.vertices, idx), t.contact)
     sdf = obj.sdf(out.vertices)
     pene_sdf = L.sdf_penetration(sdf, cfg.pene_sdf_margin_m)
-    beyond_cap = L.sdf_penetration(sdf, cfg.depth_cap_m)
     if cfg.inside_test:
         normals = L.vertex_normals(out.vertices, out.faces)
         pene_in = L.inside_hand_penetration(obj_points, out.vertices, normals, nearest)
@@ -330,7 +329,6 @@ def stage3_terms(
         "pene_inside": pene_in,
         "self_pene": selfp,
         "reg": reg,
-        "beyond_cap": beyond_cap,
         "max_depth_m": torch.relu(-sdf).amax(-1).detach(),
     }
 
@@ -350,7 +348,6 @@ def weighted_total(terms: dict[str, torch.Tensor], cfg: OptimConfig) -> torch.Te
         cfg.w_kp * cfg.kp_scale_per_m2 * terms["kp"]
         + cfg.w_contact * terms["contact"]
         + cfg.w_pene * cfg.pene_scale_per_m * (terms["pene_sdf"] + terms["pene_inside"])
-        + cfg.w_depth_cap * cfg.pene_scale_per_m * terms["beyond_cap"]
         + cfg.w_reg * terms["reg"]
         + cfg.w_self_pene * cfg.kp_scale_per_m2 * terms["self_pene"]
     )
