@@ -80,6 +80,19 @@ def test_checked_returns_the_pool_grasp_that_holds(box, wrap) -> None:
         assert held[same.index(True)]
 
 
+def test_held_ranks_by_the_request_gravity_alone(box, wrap) -> None:
+    """The ``-held`` variant: the same pool and QP ranking, hold-tested under the request's
+    gravity only; the six-direction read-out is never run, while ``-checked`` runs it."""
+    k = 3
+    held = CheckedMethod(wrap, candidates_per_grasp=k, six_directions=False)
+    six = CheckedMethod(wrap, candidates_per_grasp=k)
+    assert held.name == "heuristic-wrap-held" and six.name == "heuristic-wrap-checked"
+    e_held = held.synthesize(box, 1, DOWN, 0, None).energies[0]  # type: ignore[index]
+    e_six = six.synthesize(box, 1, DOWN, 0, None).energies[0]  # type: ignore[index]
+    assert e_held["hold_tested"] == 1.0 and e_six["hold_tested"] == 1.0
+    assert e_held["hold_six_held"] < 0 <= e_six["hold_six_held"]
+
+
 def test_checked_reports_progress_and_refuses_bad_settings(box, wrap) -> None:
     seen: list[float] = []
     CheckedMethod(wrap, candidates_per_grasp=2).synthesize(box, 1, DOWN, 1, seen.append)
@@ -96,6 +109,8 @@ def test_checked_force_aware_is_registered_and_served(tiny_force_aware, box) -> 
     assert {"force-aware", "force-aware-checked"} <= set(pipeline.method_names())
     note = registry.benchmark_fn("force-aware-checked").ranking_note  # type: ignore[attr-defined]
     assert "force-aware-checked" in note and "six" in note
+    held = registry.benchmark_fn("force-aware-held").ranking_note  # type: ignore[attr-defined]
+    assert "force-aware-held" in held and "gravity only" in held
     from forcegrasp.model.methods.force_aware import ForceAwareMethod
 
     # Served through the pipeline with a pool of 2 (the registered 8 take a minute here).

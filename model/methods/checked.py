@@ -11,6 +11,11 @@ ranking is the same for the full method and its ablations, so their rows compare
 The six directions are those of the evaluation's six-direction test (same scene, same settings):
 a distinction figure of these methods is not independent of their ranking, as for
 ``physics-checked``.
+
+``force-aware-held``, ``avg-force-held``, ``no-force-held``: the same ranking with the hold test
+under the request's gravity only (``SynthConfig.hold_check_six=False``). That direction is one of
+the evaluation's six (world -z in the benchmark); the other five play no part in the ranking, so
+their distinction figure tests five directions the method never looked at.
 """
 
 from __future__ import annotations
@@ -32,6 +37,12 @@ RANKING_NOTE = (
     "{name} ranks its generator's candidates by a MuJoCo hold test that includes the six "
     "gravity directions of the evaluation's six-direction test (same scene and settings): "
     "its six-direction and distinction figures are not independent of its ranking."
+)
+
+HELD_NOTE = (
+    "{name} ranks its generator's candidates by a 1 s MuJoCo hold test under the request's "
+    "gravity only (the scene and settings of the evaluation's six-direction test): that one of the "
+    "six directions is shared with the evaluation, the other five are not used by the ranking."
 )
 
 
@@ -67,14 +78,22 @@ def select_grasps(grasps: CanonicalGrasps, order: Sequence[int]) -> CanonicalGra
 
 class CheckedMethod:
     """Method ``base`` with ``candidates_per_grasp`` candidates per grasp and the checked ranking
-    (see the module docstring). Registered as ``<base name>-checked``."""
+    (see the module docstring). Registered as ``<base name>-checked``; with ``six_directions``
+    False, the hold test runs under the request's gravity only, registered as
+    ``<base name>-held``."""
 
-    def __init__(self, base: GraspMethod, candidates_per_grasp: int = CANDIDATES_PER_GRASP) -> None:
+    def __init__(
+        self,
+        base: GraspMethod,
+        candidates_per_grasp: int = CANDIDATES_PER_GRASP,
+        six_directions: bool = True,
+    ) -> None:
         if candidates_per_grasp < 1:
             raise ValueError("candidates_per_grasp must be >= 1")
         self.base = base
         self.candidates_per_grasp = candidates_per_grasp
-        self.name = f"{base.name}-checked"
+        self.six_directions = six_directions
+        self.name = f"{base.name}-{'checked' if six_directions else 'held'}"
 
     def load(self) -> None:
         self.base.load()
@@ -98,7 +117,8 @@ class CheckedMethod:
                 report(0.8 * s)
 
         pool = self.base.synthesize(obj, n * self.candidates_per_grasp, g_unit, seed, sub)
-        order, recs = checked_ranking(obj, pool.hand, g_unit, n, checked_config())
+        cfg = checked_config().with_(hold_check_six=self.six_directions)
+        order, recs = checked_ranking(obj, pool.hand, g_unit, n, cfg)
         energies = pool.energies or [{} for _ in recs]
         pool = replace(
             pool, energies=[e | r["energies"] for e, r in zip(energies, recs, strict=True)]
@@ -108,12 +128,14 @@ class CheckedMethod:
         return select_grasps(pool, order[:n])
 
 
-def checked(method_class: type) -> Callable[[], CheckedMethod]:
+def checked(method_class: type, six_directions: bool = True) -> Callable[[], CheckedMethod]:
     """The registry's factory of the checked variant of ``method_class`` (a method class with a
-    ``name``); it carries the ``ranking_note`` that the benchmark prints beside its figures."""
+    ``name``), or of its ``-held`` variant when ``six_directions`` is False; it carries the
+    ``ranking_note`` that the benchmark prints beside its figures."""
 
     def make() -> CheckedMethod:
-        return CheckedMethod(method_class())
+        return CheckedMethod(method_class(), six_directions=six_directions)
 
-    make.ranking_note = RANKING_NOTE.format(name=f"{method_class.name}-checked")  # type: ignore[attr-defined]
+    suffix, note = ("checked", RANKING_NOTE) if six_directions else ("held", HELD_NOTE)
+    make.ranking_note = note.format(name=f"{method_class.name}-{suffix}")  # type: ignore[attr-defined]
     return make

@@ -6,7 +6,8 @@ builds and loads it once per process. Built in: ``physics``, ``physics-checked``
 ``heuristic-wrap``, ``force-aware`` and its ablation ``avg-force`` when a generator checkpoint
 exists (``register_force_aware``), and the ablation ``no-force`` when a no-force checkpoint exists
 (``register_ablations``); each of these three generator methods also as ``<name>-checked``, its
-candidates ranked by the MuJoCo hold test (``methods.checked``).
+candidates ranked by the MuJoCo hold test (``methods.checked``), and as ``<name>-held``, the same
+ranking with the hold test under the request's gravity only.
 """
 
 from __future__ import annotations
@@ -121,11 +122,12 @@ def _reference(name: str) -> Callable[[], GraspMethod]:
 
 
 def register_force_aware() -> None:
-    """``force-aware`` and ``force-aware-checked`` are offered when a generator checkpoint exists
-    (shipped or configured)."""
+    """``force-aware``, ``force-aware-checked`` and ``force-aware-held`` are offered when a generator
+    checkpoint exists (shipped or configured)."""
     if checkpoint_exists():
         register_method("force-aware", ForceAwareMethod)
         register_method("force-aware-checked", checked(ForceAwareMethod))
+        register_method("force-aware-held", checked(ForceAwareMethod, six_directions=False))
 
 
 def register_ablations() -> None:
@@ -135,9 +137,11 @@ def register_ablations() -> None:
     if checkpoint_exists():
         register_method("avg-force", AvgForceMethod)
         register_method("avg-force-checked", checked(AvgForceMethod))
+        register_method("avg-force-held", checked(AvgForceMethod, six_directions=False))
     if no_force_checkpoint_exists():
         register_method("no-force", NoForceMethod)
         register_method("no-force-checked", checked(NoForceMethod))
+        register_method("no-force-held", checked(NoForceMethod, six_directions=False))
 
 
 def _register_builtins() -> None:
