@@ -50,9 +50,25 @@ def level_forces(force: np.ndarray, contact: np.ndarray, mean_n: float, thr: flo
     return out
 
 
+DEPTH_LIMIT_MM = 5.0
+"""The distinction test's depth limit: a hand that sinks deeper can count as stable in PyBullet
+by penetration alone, so the summary also gives the rates with deeper grasps counted as failures."""
+
+
+def shallow(rows: list[dict]) -> list[dict]:
+    """``rows`` with ``stable`` and ``stable_1s`` false where the grasp is deeper than
+    ``DEPTH_LIMIT_MM``."""
+    return [
+        r | {"stable": r["stable"] and ok, "stable_1s": r["stable_1s"] and ok}
+        for r in rows
+        for ok in [float(r["depth"]) <= DEPTH_LIMIT_MM]
+    ]
+
+
 def paired_summary(rows: list[dict]) -> str:
-    """Means per variant over the grasps that every variant has, and each variant's paired
-    difference from ``pred`` and ``mean`` (percentage points, with the standard error)."""
+    """Means per variant over the grasps that every variant has (also with grasps deeper than
+    ``DEPTH_LIMIT_MM`` counted as not stable), and each variant's paired difference from ``pred``
+    and ``mean`` (percentage points, with the standard error)."""
     by: dict[str, dict[tuple, dict]] = {}
     for r in rows:
         by.setdefault(r["variant"], {})[(r.get("seed"), r["object"], r["rot"])] = r
@@ -69,7 +85,9 @@ def paired_summary(rows: list[dict]) -> str:
             f"{100 * m('stable_1s'):.1f} dist {100 * m('dist'):.1f} six {m('six'):.2f} "
             f"depth {m('depth'):.2f}mm vol {m('vol'):.2f} contact {100 * m('contact'):.1f} "
             f"kpE {m('kp_energy'):.1f} E=0 {100 * np.mean([r['kp_energy'] < 1e-3 for r in s]):.0f}% "
-            f"kpF(median) {np.median([r['kp_force_n'] for r in s]):.1f}N"
+            f"kpF(median) {np.median([r['kp_force_n'] for r in s]):.1f}N "
+            f"within {DEPTH_LIMIT_MM:g}mm: stable {100 * m('stable', shallow(s)):.1f} "
+            f"1s {100 * m('stable_1s', shallow(s)):.1f} deeper {sum(r['depth'] > DEPTH_LIMIT_MM for r in s)}"
         )
     for base in ("pred", "mean"):
         for v in sorted(by):
