@@ -12,7 +12,8 @@ refused). ``--workers N`` runs grasps in N processes.
 (``forcegrasp.model.methods.registry``: ``physics``, ``physics-checked``, the reference grasps
 ``palm-under`` and ``heuristic-wrap``, ``force-aware`` and its ablation ``avg-force`` with a
 generator checkpoint, the ablation ``no-force`` with a no-force checkpoint, and each of these
-three as ``<name>-checked``, ranked by the MuJoCo hold test), or
+three as ``<name>-checked``, ranked by the MuJoCo hold test, and as ``<name>-held``, ranked by
+the hold test under the request's gravity only), or
 ``package.module:function`` with the benchmark signature ``fn(obj, n, seed)``.
 """
 
