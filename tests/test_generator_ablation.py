@@ -8,7 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from test_generator import SMALL, _sphere_sample
+from generator_configs import TINY_GENERATOR
+from test_generator import _sphere_sample
 
 from forcegrasp.commands.train import CONFIG_NAMES
 from forcegrasp.model.data.samples import save_samples
@@ -26,7 +27,7 @@ from forcegrasp.model.generator.train import (
     train_generator,
 )
 
-NO_FORCE = dataclasses.replace(SMALL, force_branch=False)
+NO_FORCE = dataclasses.replace(TINY_GENERATOR, force_branch=False)
 
 
 def _batch(n: int = 2) -> dict[str, torch.Tensor]:
@@ -35,7 +36,7 @@ def _batch(n: int = 2) -> dict[str, torch.Tensor]:
 
 def test_no_force_network_has_no_force_weights_and_no_force_output() -> None:
     torch.manual_seed(0)
-    full, ablated = ForceAwareGenerator(SMALL), ForceAwareGenerator(NO_FORCE)
+    full, ablated = ForceAwareGenerator(TINY_GENERATOR), ForceAwareGenerator(NO_FORCE)
     assert ablated.force_vae is None
     assert not any(k.startswith("force_vae") for k in ablated.state_dict())
     n_full = sum(p.numel() for p in full.parameters())
@@ -69,7 +70,7 @@ def test_no_force_loss_has_no_force_or_stability_term() -> None:
     ).mean(-1)
     expect = (w * (l_c + 0.5 * l_p + 0.01 * out.kl)).mean()
     assert float(loss) == pytest.approx(float(expect), rel=1e-6)
-    full = ForceAwareGenerator(SMALL)
+    full = ForceAwareGenerator(TINY_GENERATOR)
     out_f = full(b["points"], b["normals"], b["contact"], b["part"], b["force_onehot"])
     assert set(generator_loss(out_f, bins, *args)[1]) == {
         "contact", "part", "force", "stability", "kl"
@@ -95,7 +96,7 @@ def test_no_force_generator_trains_and_round_trips(tmp_path) -> None:
 def test_a_checkpoint_without_the_new_keys_still_loads(tmp_path) -> None:
     """Files written before ``force_branch`` and ``mean_contact_force_n`` existed."""
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL)
+    model = ForceAwareGenerator(TINY_GENERATOR)
     save_checkpoint(tmp_path / "new.pt", model, ForceBins())
     ckpt = torch.load(tmp_path / "new.pt", weights_only=True)
     del ckpt["config"]["force_branch"]
@@ -125,7 +126,7 @@ def test_training_writes_the_mean_into_every_checkpoint(tmp_path) -> None:
     train = [_sphere_sample(i) for i in range(4)]
     val = [_sphere_sample(10)]
     res = train_generator(
-        train, TrainConfig(epochs=2, batch_size=4), SMALL, save_path=tmp_path / "g.pt",
+        train, TrainConfig(epochs=2, batch_size=4), TINY_GENERATOR, save_path=tmp_path / "g.pt",
         val_samples=val, save_every=1,
     )  # fmt: skip
     want = mean_contact_force(train)  # the training samples only, not the validation ones
@@ -187,7 +188,7 @@ def test_export_drops_the_resume_state_and_keeps_the_records(tmp_path) -> None:
 
     train = [_sphere_sample(i) for i in range(2)]
     cfg = TrainConfig(epochs=2, batch_size=2)
-    res = train_generator(train, cfg, SMALL, save_path=tmp_path / "g.pt")
+    res = train_generator(train, cfg, TINY_GENERATOR, save_path=tmp_path / "g.pt")
     export_checkpoint(tmp_path / "g.pt", tmp_path / "ship.pt")
     assert (tmp_path / "ship.pt").stat().st_size < 0.5 * (tmp_path / "g.pt").stat().st_size
     a, b = checkpoint_info(tmp_path / "g.pt"), checkpoint_info(tmp_path / "ship.pt")
@@ -201,10 +202,10 @@ def test_export_drops_the_resume_state_and_keeps_the_records(tmp_path) -> None:
     for k, v in res.model.state_dict().items():
         assert torch.equal(v, model.state_dict()[k]), k
     with pytest.raises(ValueError, match="no training state"):
-        train_generator(train, cfg, SMALL, save_path=tmp_path / "ship.pt", resume=True)
+        train_generator(train, cfg, TINY_GENERATOR, save_path=tmp_path / "ship.pt", resume=True)
 
 
-@pytest.mark.parametrize("cfg", [SMALL, NO_FORCE])
+@pytest.mark.parametrize("cfg", [TINY_GENERATOR, NO_FORCE])
 def test_sampling_one_object_shares_the_backbone_and_matches_repeated_rows(cfg) -> None:
     torch.manual_seed(0)
     model = ForceAwareGenerator(cfg).eval()

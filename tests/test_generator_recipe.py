@@ -7,7 +7,8 @@ import csv
 import dataclasses
 
 import torch
-from test_generator import SMALL, _sphere_sample
+from generator_configs import TINY_GENERATOR
+from test_generator import _sphere_sample
 
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator import ForceAwareGenerator
@@ -16,7 +17,7 @@ from forcegrasp.model.generator.train import CONFIGS, TrainConfig, train_generat
 
 def test_cached_grouping_gives_the_same_forward_pass() -> None:
     torch.manual_seed(0)
-    model = ForceAwareGenerator(SMALL)
+    model = ForceAwareGenerator(TINY_GENERATOR)
     s = _sphere_sample(0)
     p = torch.as_tensor(s.points)[None].repeat(2, 1, 1)
     n = torch.as_tensor(s.normals)[None].repeat(2, 1, 1)
@@ -35,12 +36,14 @@ def test_cached_grouping_gives_the_same_forward_pass() -> None:
 def test_resumed_training_equals_an_uninterrupted_run(tmp_path) -> None:
     samples = [_sphere_sample(i) for i in range(4)]
     cfg = TrainConfig(epochs=3, batch_size=2, lr=3e-3, seed=5)
-    whole = train_generator(samples, cfg, SMALL, save_path=tmp_path / "a.pt")
+    whole = train_generator(samples, cfg, TINY_GENERATOR, save_path=tmp_path / "a.pt")
     part = train_generator(
-        samples, dataclasses.replace(cfg, epochs=2), SMALL, save_path=tmp_path / "b.pt"
+        samples, dataclasses.replace(cfg, epochs=2), TINY_GENERATOR, save_path=tmp_path / "b.pt"
     )
     assert len(part.history) == 2
-    resumed = train_generator(samples, cfg, SMALL, save_path=tmp_path / "b.pt", resume=True)
+    resumed = train_generator(
+        samples, cfg, TINY_GENERATOR, save_path=tmp_path / "b.pt", resume=True
+    )
     assert [r["loss"] for r in resumed.history] == [r["loss"] for r in whole.history]
     for k, v in whole.model.state_dict().items():
         assert torch.equal(v, resumed.model.state_dict()[k]), k
@@ -51,7 +54,7 @@ def test_validation_csv_and_best_checkpoint(tmp_path) -> None:
     val = [_sphere_sample(10 + i) for i in range(2)]
     cfg = TrainConfig(epochs=12, batch_size=4, lr=3e-3)
     res = train_generator(
-        train, cfg, SMALL, val_samples=val, csv_path=tmp_path / "log.csv",
+        train, cfg, TINY_GENERATOR, val_samples=val, csv_path=tmp_path / "log.csv",
         save_path=tmp_path / "gen.pt", save_every=4,
     )  # fmt: skip
     rows = list(csv.DictReader(open(tmp_path / "log.csv")))
@@ -81,7 +84,7 @@ def test_cpu_recipe_is_smaller_and_learns_on_a_fixed_batch() -> None:
     # the recipe's training settings on a small batch (fewer points, the small test network)
     samples = [_sphere_sample(i) for i in range(4)]
     cfg = dataclasses.replace(cpu_train, epochs=25, batch_size=4, n_points=128, lr=3e-3)
-    hist = train_generator(samples, cfg, SMALL).history
+    hist = train_generator(samples, cfg, TINY_GENERATOR).history
     # measured: loss 6.61 -> 4.47, contact 0.622 -> 0.558, part 2.75 -> 1.40, force 4.61 -> 2.56
     # (seeded, so the same every run). The recipe's free bits add a constant floor to the loss
     # (48 latent dimensions x 0.25 nats at the full KL weight of 0.05: 0.6, about half of it in

@@ -9,7 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_generator import SMALL, _sphere_sample
+from generator_configs import TINY_GENERATOR
+from test_generator import _sphere_sample
 
 from forcegrasp.model.generator.train import TrainConfig, train_generator
 
@@ -24,7 +25,7 @@ def trained(tmp_path_factory) -> Path:
     train = [_sphere_sample(i) for i in range(4)]
     val = [_sphere_sample(10 + i) for i in range(2)]
     train_generator(
-        train, TrainConfig(epochs=3, batch_size=4, lr=3e-3), SMALL, save_path=d / "force_aware.pt",
+        train, TrainConfig(epochs=3, batch_size=4, lr=3e-3), TINY_GENERATOR, save_path=d / "force_aware.pt",
         val_samples=val, csv_path=d / "force_aware.csv",
     )  # fmt: skip
     return d / "force_aware.pt"
