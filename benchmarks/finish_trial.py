@@ -25,7 +25,6 @@ import dataclasses
 import json
 import sys
 import time
-import zlib
 
 import numpy as np
 
@@ -72,76 +71,54 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(1)
-    from tune_synth import objects, record, score_row, summary_line, write_rows
+    from keypoint_force_trial import object_draws
+    from tune_synth import record, score_row, summary_line, write_rows
 
-    from forcegrasp.model.evaluate.benchmark import (
-        gravity_in_file_frame,
-        hands_from_method_output,
-        object_rotations,
-    )
-    from forcegrasp.model.force_aware import (
-        checkpoint_path,
-        keypoints_for_maps,
-        optimise_on_maps,
-        sample_maps,
-    )
-    from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
-    from forcegrasp.model.gravity import gravity_from_direction
+    from forcegrasp.model.evaluate.benchmark import hands_from_method_output
+    from forcegrasp.model.force_aware import keypoints_for_maps, optimise_on_maps
     from forcegrasp.model.hand import HandLayer
-    from forcegrasp.model.objects import load_object
     from forcegrasp.model.optimize import OptimConfig
     from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
     from forcegrasp.model.optimize.optimizer import pose_argument
 
-    shard, n_shards = (int(x) for x in args.shard.split("/"))
-    mean_n = float(checkpoint_info(checkpoint_path()).mean_contact_force_n)
-    model, bins = load_checkpoint(checkpoint_path())
+    shard = tuple(int(x) for x in args.shard.split("/"))
     layer = HandLayer.default()
-    g = gravity_from_direction(np.array([0.0, 0.0, -1.0]))
     rows: list[dict] = []
-    k = -1
-    for name, src in objects(args.set):
-        for i, r in enumerate(object_rotations(name, args.rotations, args.seed)):
-            k += 1
-            if k % n_shards != shard:
-                continue
-            obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
-            seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
-            maps = sample_maps(model, bins, obj, 1, g, seed)
-            assert maps.force is not None
-            for fv, fit in ((fv, fit) for fv in args.forces for fit in args.fit):
-                f = maps.force if fv == "pred" else np.full(maps.contact.shape, mean_n)
-                m = type(maps)(contact=maps.contact, part=maps.part, force=f)
-                offset_m, kw = FITS[fit]
-                t0 = time.perf_counter()
-                kps = [
-                    dataclasses.replace(kp, targets=kp.centres + offset_m * kp.normals)
-                    for kp in keypoints_for_maps(obj, m, g)
-                ]
-                res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
-                dt = time.perf_counter() - t0
-                meshes, _ = hands_from_method_output(res.hand)
-                name_v = fv if fit == "base" else f"{fv}-{fit}"
-                base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,
-                        "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
-                record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
-                params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,
-                          "transl": res.transl, "betas": res.betas}  # fmt: skip
-                for c in args.close:
-                    t1 = time.perf_counter()
-                    ch = close_hand(params, obj, layer, ClosingConfig(**CLOSINGS[c]))
-                    with torch.no_grad():
-                        out = layer(
-                            global_orient=ch.global_orient,
-                            hand_pose=pose_argument(layer, ch.hand_pose),
-                            betas=ch.betas,
-                            transl=ch.transl,
-                        )
-                    meshes_c, _ = hands_from_method_output(out)
-                    row = {"variant": f"{name_v}-{c}", "sec": dt + time.perf_counter() - t1}
-                    row |= base | score_row(meshes_c[0], obj)
-                    row |= {"close_failed": ch.failed[0], "close_stops": ",".join(ch.stops[0])}
-                    record(rows, row)
+    draws = object_draws(args.set, args.rotations, args.seed, (shard[0], shard[1]))
+    for name, i, obj, seed, maps, mean_n, g in draws:
+        for fv, fit in ((fv, fit) for fv in args.forces for fit in args.fit):
+            f = maps.force if fv == "pred" else np.full(maps.contact.shape, mean_n)
+            m = type(maps)(contact=maps.contact, part=maps.part, force=f)
+            offset_m, kw = FITS[fit]
+            t0 = time.perf_counter()
+            kps = [
+                dataclasses.replace(kp, targets=kp.centres + offset_m * kp.normals)
+                for kp in keypoints_for_maps(obj, m, g)
+            ]
+            res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
+            dt = time.perf_counter() - t0
+            meshes, _ = hands_from_method_output(res.hand)
+            name_v = fv if fit == "base" else f"{fv}-{fit}"
+            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,
+                    "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
+            record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
+            params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,
+                      "transl": res.transl, "betas": res.betas}  # fmt: skip
+            for c in args.close:
+                t1 = time.perf_counter()
+                ch = close_hand(params, obj, layer, ClosingConfig(**CLOSINGS[c]))
+                with torch.no_grad():
+                    out = layer(
+                        global_orient=ch.global_orient,
+                        hand_pose=pose_argument(layer, ch.hand_pose),
+                        betas=ch.betas,
+                        transl=ch.transl,
+                    )
+                meshes_c, _ = hands_from_method_output(out)
+                row = {"variant": f"{name_v}-{c}", "sec": dt + time.perf_counter() - t1}
+                row |= base | score_row(meshes_c[0], obj)
+                row |= {"close_failed": ch.failed[0], "close_stops": ",".join(ch.stops[0])}
+                record(rows, row)
     write_rows(args.out, rows)
     for v in sorted({r["variant"] for r in rows}):
         print(summary_line(f"{v:10s}", [r for r in rows if r["variant"] == v]))

@@ -33,6 +33,8 @@ import json
 import sys
 import time
 import zlib
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
@@ -63,6 +65,38 @@ def shallow(rows: list[dict]) -> list[dict]:
         for r in rows
         for ok in [float(r["depth"]) <= DEPTH_LIMIT_MM]
     ]
+
+
+def object_draws(
+    which: str, rotations: int, seed: int, shard: tuple[int, int] = (0, 1)
+) -> Iterator[tuple[str, int, Any, int, Any, float, np.ndarray]]:
+    """The trials' grasps: every object rotation of the tuning set ``which`` (``tune_synth``)
+    with one draw of the shipped (or configured) generator, seeded per object rotation, so that
+    every variant and every script sees the same draws. ``shard (i, n)``: only the object
+    rotations ``k`` with ``k % n == i``. Yields ``(name, i, obj, draw_seed, maps, mean_force_n,
+    gravity_mps2)``."""
+    from tune_synth import objects
+
+    from forcegrasp.model.evaluate.benchmark import gravity_in_file_frame, object_rotations
+    from forcegrasp.model.force_aware import checkpoint_path, sample_maps
+    from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
+    from forcegrasp.model.gravity import gravity_from_direction
+    from forcegrasp.model.objects import load_object
+
+    mean_n = float(checkpoint_info(checkpoint_path()).mean_contact_force_n)
+    model, bins = load_checkpoint(checkpoint_path())
+    g = gravity_from_direction(np.array([0.0, 0.0, -1.0]))
+    k = -1
+    for name, src in objects(which):
+        for i, r in enumerate(object_rotations(name, rotations, seed)):
+            k += 1
+            if k % shard[1] != shard[0]:
+                continue
+            obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
+            draw_seed = zlib.crc32(f"{seed}:{name}:{i}".encode())
+            maps = sample_maps(model, bins, obj, 1, g, draw_seed)
+            assert maps.force is not None
+            yield name, i, obj, draw_seed, maps, mean_n, g
 
 
 def paired_summary(rows: list[dict]) -> str:
@@ -120,72 +154,54 @@ def main() -> int:
 
     torch.set_num_threads(1)
     sys.path.insert(0, "benchmarks")
-    from tune_synth import objects, record, score_row, summary_line, write_rows
+    from tune_synth import record, score_row, summary_line, write_rows
 
-    from forcegrasp.model.evaluate.benchmark import (
-        gravity_in_file_frame,
-        hands_from_method_output,
-        object_rotations,
-    )
-    from forcegrasp.model.force_aware import (
-        checkpoint_path,
-        keypoints_for_maps,
-        optimise_on_maps,
-        sample_maps,
-    )
-    from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
-    from forcegrasp.model.gravity import gravity_from_direction
+    from forcegrasp.model.evaluate.benchmark import hands_from_method_output
+    from forcegrasp.model.force_aware import checkpoint_path, keypoints_for_maps, optimise_on_maps
+    from forcegrasp.model.generator.train import load_checkpoint
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.keypoints import CONTACT_THRESHOLD
-    from forcegrasp.model.objects import load_object
     from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 
-    mean_n = float(checkpoint_info(checkpoint_path()).mean_contact_force_n)
-    model, bins = load_checkpoint(checkpoint_path())
+    model, bins = load_checkpoint(checkpoint_path())  # the expect variant samples again
     reps = torch.as_tensor(bins.representatives, dtype=torch.float32)
     layer = HandLayer.default()
-    g = gravity_from_direction(np.array([0.0, 0.0, -1.0]))
     rows = []
-    for name, src in objects(args.set):
-        for i, r in enumerate(object_rotations(name, args.rotations, args.seed)):
-            obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
-            seed = zlib.crc32(f"{args.seed}:{name}:{i}".encode())
-            maps = sample_maps(model, bins, obj, 1, g, seed)
-            assert maps.force is not None
-            for v in args.variant:
-                t0 = time.perf_counter()
-                if v in ("pred", "pred-unireg"):
-                    f = maps.force
-                elif v in ("mean", "mean-unireg"):
-                    f = np.full(maps.contact.shape, mean_n)
-                elif v == "pred-level":
-                    f = level_forces(maps.force, maps.contact, mean_n, CONTACT_THRESHOLD)
-                else:  # expect: the same draw again, decoded as an expectation
-                    rot = rotation_to_down(unit_gravity(g))
-                    pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)
-                    nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)
-                    out = model.sample_one_object(
-                        pts, nrm, 1, generator=torch.Generator().manual_seed(int(seed))
-                    )
-                    assert out.force_logits is not None
-                    f = (torch.softmax(out.force_logits, -1) @ reps).numpy().astype(np.float64)
-                m = dataclasses.replace(maps, force=f)
-                kps = keypoints_for_maps(obj, m, g)
-                fit = kps
-                if v.endswith("-unireg"):
-                    fit = [dataclasses.replace(k, forces=np.ones_like(k.forces)) for k in kps]
-                res = optimise_on_maps(obj, m, fit, seed, layer)
-                dt = time.perf_counter() - t0
-                meshes, _ = hands_from_method_output(res.hand)
-                row = {"variant": v, "object": name, "rot": i, "sec": dt}
-                row |= score_row(meshes[0], obj)
-                row |= {
-                    "kp_energy": kps[0].energy,
-                    "kp_force_n": float(np.sum(kps[0].forces)),
-                    "kp_parts": [int(p) for p in kps[0].parts],
-                    "seed": args.seed,
-                }
-                record(rows, row)
+    for name, i, obj, seed, maps, mean_n, g in object_draws(args.set, args.rotations, args.seed):
+        for v in args.variant:
+            t0 = time.perf_counter()
+            if v in ("pred", "pred-unireg"):
+                f = maps.force
+            elif v in ("mean", "mean-unireg"):
+                f = np.full(maps.contact.shape, mean_n)
+            elif v == "pred-level":
+                f = level_forces(maps.force, maps.contact, mean_n, CONTACT_THRESHOLD)
+            else:  # expect: the same draw again, decoded as an expectation
+                rot = rotation_to_down(unit_gravity(g))
+                pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)
+                nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)
+                out = model.sample_one_object(
+                    pts, nrm, 1, generator=torch.Generator().manual_seed(int(seed))
+                )
+                assert out.force_logits is not None
+                f = (torch.softmax(out.force_logits, -1) @ reps).numpy().astype(np.float64)
+            m = dataclasses.replace(maps, force=f)
+            kps = keypoints_for_maps(obj, m, g)
+            fit = kps
+            if v.endswith("-unireg"):
+                fit = [dataclasses.replace(k, forces=np.ones_like(k.forces)) for k in kps]
+            res = optimise_on_maps(obj, m, fit, seed, layer)
+            dt = time.perf_counter() - t0
+            meshes, _ = hands_from_method_output(res.hand)
+            row = {"variant": v, "object": name, "rot": i, "sec": dt}
+            row |= score_row(meshes[0], obj)
+            row |= {
+                "kp_energy": kps[0].energy,
+                "kp_force_n": float(np.sum(kps[0].forces)),
+                "kp_parts": [int(p) for p in kps[0].parts],
+                "seed": args.seed,
+            }
+            record(rows, row)
     write_rows(args.out, rows)
     for v in args.variant:
         sel = [r for r in rows if r["variant"] == v]
