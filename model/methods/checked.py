@@ -46,6 +46,12 @@ HELD_NOTE = (
 )
 
 
+def variant_name(base_name: str, six_directions: bool) -> str:
+    """The registered name of ``base_name``'s checked variant: ``<base>-checked`` with the six
+    directions in the hold test, ``<base>-held`` without them."""
+    return f"{base_name}-{'checked' if six_directions else 'held'}"
+
+
 def _pick(values: Sequence[Any] | None, order: Sequence[int]) -> list[Any] | None:
     return None if values is None else [values[i] for i in order]
 
@@ -93,7 +99,7 @@ class CheckedMethod:
         self.base = base
         self.candidates_per_grasp = candidates_per_grasp
         self.six_directions = six_directions
-        self.name = f"{base.name}-{'checked' if six_directions else 'held'}"
+        self.name = variant_name(base.name, six_directions)
 
     def load(self) -> None:
         self.base.load()
@@ -136,6 +142,6 @@ def checked(method_class: type, six_directions: bool = True) -> Callable[[], Che
     def make() -> CheckedMethod:
         return CheckedMethod(method_class(), six_directions=six_directions)
 
-    suffix, note = ("checked", RANKING_NOTE) if six_directions else ("held", HELD_NOTE)
-    make.ranking_note = note.format(name=f"{method_class.name}-{suffix}")  # type: ignore[attr-defined]
+    note = RANKING_NOTE if six_directions else HELD_NOTE
+    make.ranking_note = note.format(name=variant_name(method_class.name, six_directions))  # type: ignore[attr-defined]
     return make
