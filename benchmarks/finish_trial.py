@@ -10,8 +10,10 @@ the shipped ``force-aware``) and with the training mean force (``mean``, the ``a
 ablation); each is optimised once, scored, then closed with each closing setting and scored again,
 so every comparison is paired on the same optimised hand.
 
-Closing settings (``--close NAME=key=value,...``; default ``c3``): ``c3`` the synthesizer's stage as
-it is (four fingers, 3 mm target depth); ``c2`` a 2 mm target.
+Closing settings (``--close NAME ...``, from ``CLOSINGS``; default ``c3``; none with a bare
+``--close``): ``c3`` the synthesizer's stage as it is (four fingers, 3 mm target depth); ``c2`` a
+2 mm target. Optimiser fits (``--fit NAME ...``, from ``FITS``; default ``base``, the paper's):
+other keypoint weights and keypoint target offsets.
 
 Run: ``python benchmarks/finish_trial.py --set full --rotations 3 --out t.jsonl`` (``--shard 0/2``
 runs every second object rotation, for two processes); ``--summarize FILE...`` prints the paired
@@ -74,6 +76,7 @@ def main() -> int:
     from keypoint_force_trial import object_draws
     from tune_synth import record, score_row, summary_line, write_rows
 
+    from forcegrasp.model.ablations import with_mean_force
     from forcegrasp.model.evaluate.benchmark import hands_from_method_output
     from forcegrasp.model.force_aware import keypoints_for_maps, optimise_on_maps
     from forcegrasp.model.hand import HandLayer
@@ -81,14 +84,13 @@ def main() -> int:
     from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
     from forcegrasp.model.optimize.optimizer import pose_argument
 
-    shard = tuple(int(x) for x in args.shard.split("/"))
+    shard_i, shard_n = (int(x) for x in args.shard.split("/"))
     layer = HandLayer.default()
     rows: list[dict] = []
-    draws = object_draws(args.set, args.rotations, args.seed, (shard[0], shard[1]))
+    draws = object_draws(args.set, args.rotations, args.seed, (shard_i, shard_n))
     for name, i, obj, seed, maps, mean_n, g in draws:
         for fv, fit in ((fv, fit) for fv in args.forces for fit in args.fit):
-            f = maps.force if fv == "pred" else np.full(maps.contact.shape, mean_n)
-            m = type(maps)(contact=maps.contact, part=maps.part, force=f)
+            m = maps if fv == "pred" else with_mean_force(maps, mean_n)
             offset_m, kw = FITS[fit]
             t0 = time.perf_counter()
             kps = [

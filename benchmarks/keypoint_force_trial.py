@@ -60,11 +60,11 @@ by penetration alone, so the summary also gives the rates with deeper grasps cou
 def shallow(rows: list[dict]) -> list[dict]:
     """``rows`` with ``stable`` and ``stable_1s`` false where the grasp is deeper than
     ``DEPTH_LIMIT_MM``."""
-    return [
-        r | {"stable": r["stable"] and ok, "stable_1s": r["stable_1s"] and ok}
-        for r in rows
-        for ok in [float(r["depth"]) <= DEPTH_LIMIT_MM]
-    ]
+    out = []
+    for r in rows:
+        ok = float(r["depth"]) <= DEPTH_LIMIT_MM
+        out.append(r | {"stable": r["stable"] and ok, "stable_1s": r["stable_1s"] and ok})
+    return out
 
 
 def object_draws(
@@ -110,6 +110,7 @@ def paired_summary(rows: list[dict]) -> str:
     lines = [f"{len(keys)} grasps in every variant"]
     for v in sorted(by):
         s = [by[v][k] for k in keys]
+        sh = shallow(s)
 
         def m(key: str, rows_: list[dict] = s) -> float:
             return float(np.mean([float(r[key]) for r in rows_]))
@@ -120,8 +121,8 @@ def paired_summary(rows: list[dict]) -> str:
             f"depth {m('depth'):.2f}mm vol {m('vol'):.2f} contact {100 * m('contact'):.1f} "
             f"kpE {m('kp_energy'):.1f} E=0 {100 * np.mean([r['kp_energy'] < 1e-3 for r in s]):.0f}% "
             f"kpF(median) {np.median([r['kp_force_n'] for r in s]):.1f}N "
-            f"within {DEPTH_LIMIT_MM:g}mm: stable {100 * m('stable', shallow(s)):.1f} "
-            f"1s {100 * m('stable_1s', shallow(s)):.1f} deeper {sum(r['depth'] > DEPTH_LIMIT_MM for r in s)}"
+            f"within {DEPTH_LIMIT_MM:g}mm: stable {100 * m('stable', sh):.1f} "
+            f"1s {100 * m('stable_1s', sh):.1f} deeper {sum(r['depth'] > DEPTH_LIMIT_MM for r in s)}"
         )
     for base in ("pred", "mean"):
         for v in sorted(by):
@@ -156,6 +157,7 @@ def main() -> int:
     sys.path.insert(0, "benchmarks")
     from tune_synth import record, score_row, summary_line, write_rows
 
+    from forcegrasp.model.ablations import with_mean_force
     from forcegrasp.model.evaluate.benchmark import hands_from_method_output
     from forcegrasp.model.force_aware import checkpoint_path, keypoints_for_maps, optimise_on_maps
     from forcegrasp.model.generator.train import load_checkpoint
@@ -173,7 +175,7 @@ def main() -> int:
             if v in ("pred", "pred-unireg"):
                 f = maps.force
             elif v in ("mean", "mean-unireg"):
-                f = np.full(maps.contact.shape, mean_n)
+                f = with_mean_force(maps, mean_n).force
             elif v == "pred-level":
                 f = level_forces(maps.force, maps.contact, mean_n, CONTACT_THRESHOLD)
             else:  # expect: the same draw again, decoded as an expectation
