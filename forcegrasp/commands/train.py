@@ -38,6 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--stability-weight", type=float, default=None,
         help="weight of the stability loss (paper: 2; the cpu recipes: 0.02)",
     )  # fmt: skip
+    p.add_argument(
+        "--stability-on", choices=("predicted-contact", "label-contact"), default=None,
+        help="forces the stability loss judges: F_hat * C_hat (the paper's, the default) or F_hat "
+        "on the labelled contact points (reaches the force stage only)",
+    )  # fmt: skip
     p.add_argument("--kl-end", type=float, default=None, help="final KL weight")
     p.add_argument(
         "--kl-ramp-epochs", type=float, default=None,
@@ -100,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
             "force_loss": args.force_loss,
             "free_bits": args.free_bits,
             "stability": args.stability_weight,
+            "stability_on": args.stability_on,
             "kl_end": args.kl_end,
             "kl_ramp_epochs": args.kl_ramp_epochs,
             "anchor": args.anchor_weight,

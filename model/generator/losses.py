@@ -2,7 +2,7 @@
 
 L = w (w_rec L_rec + w_KL L_KL + w_stab L_stability), with
 L_rec = L_c (L1, weighted 1 + 5c) + 0.5 L_part (NLL) + L_force, L_stability the interval-bound loss on
-F_hat * C_hat (log form, weight 2), and the sample weight w = min(1, 5 cm / displacement).
+F_hat * C_hat (log form, weight 2; or on F_hat at the labelled contacts, ``stability_forces``), and the sample weight w = min(1, 5 cm / displacement).
 
 L_force: the paper calls it an L1 loss on the force representation, which is the one-hot bin vector
 v_F. We take it as L1 between the predicted bin distribution softmax(logits) and the one-hot target,
@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from forcegrasp.model.contact import SPREAD_THRESHOLD
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.stability import stability_loss
 
@@ -59,6 +60,11 @@ class LossWeights:
     # per-part contact centroids, and its presences to the labels' parts in contact.
     anchor: float = 0.1
     anchor_scale_m: float = 0.01  # an anchor this far from its centroid costs 1 (squared error)
+    # Which forces the stability term judges (``stability_forces``): "predicted-contact" is the
+    # paper's F_hat * C_hat; "label-contact" is F_hat on the points whose LABELLED contact exceeds
+    # the spreading threshold (0.11), the points where keypoint selection reads the forces, with no
+    # contact likelihood factor, so the term reaches the force stage only and not the contact maps.
+    stability_on: str = "predicted-contact"
 
 
 def contact_weights(contact: torch.Tensor, boost: float = 5.0) -> torch.Tensor:
@@ -149,7 +155,7 @@ def generator_loss(
     else:
         cw = contact_weights(contact, w.contact_boost)
         l_f, l_stab = _force_terms(
-            out.force_logits, out.contact, bins, points, normals, force, cw, w
+            out.force_logits, out.contact, contact, bins, points, normals, force, cw, w
         )
         rec = rec + l_f
         total = sample_weight * (w.rec * rec + kl_w * kl_term(out, w) + w.stability * l_stab)
@@ -162,6 +168,7 @@ def generator_loss(
 def _force_terms(
     force_logits: torch.Tensor,
     contact_hat: torch.Tensor,
+    contact: torch.Tensor,
     bins: ForceBins,
     points: torch.Tensor,
     normals: torch.Tensor,
@@ -170,8 +177,8 @@ def _force_terms(
     w: LossWeights,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """L_force and L_stability per sample, each (B,): ``force_logits (B, N, S)``,
-    ``contact_hat (B, N)`` the predicted contact, ``force (B, N)`` newtons, ``cw (B, N)`` the
-    (1 + 5 c) weights."""
+    ``contact_hat (B, N)`` the predicted contact, ``contact (B, N)`` the labelled one, ``force (B, N)``
+    newtons, ``cw (B, N)`` the (1 + 5 c) weights."""
     probs = torch.softmax(force_logits, -1)
     f_hat = bins.decode(probs)
     onehot = bins.encode(force)
@@ -183,5 +190,27 @@ def _force_terms(
         l_f = (cw * ce).mean(-1)
     else:
         raise ValueError(f"force_loss must be 'l1' or 'ce', got {w.force_loss!r}")
-    l_stab = stability_loss(points, normals, f_hat * contact_hat, form="log")
+    l_stab = stability_loss(
+        points, normals, stability_forces(f_hat, contact_hat, contact, w), form="log"
+    )
     return l_f, l_stab
+
+
+def stability_forces(
+    f_hat: torch.Tensor, contact_hat: torch.Tensor, contact: torch.Tensor, w: LossWeights
+) -> torch.Tensor:
+    """The per-point forces ``(B, N)`` newtons that the stability term judges (``w.stability_on``):
+    ``f_hat * contact_hat`` (the paper), or ``f_hat`` where the labelled ``contact > 0.11``.
+
+    Why the second: on 64 samples of data/v2 (1,024 points each) the labels' own forces, taken on
+    their contact points, hold the object in 38 % of the samples (interval-bound loss 0); times the
+    contact likelihood, in 3 %. The paper's form therefore asks the forces to grow beyond the labels
+    (a stability weight of 0.1 or 0.5 pushed the per-point force error above the average
+    predictor's), and its gradient also moves the contact maps."""
+    if w.stability_on == "predicted-contact":
+        return f_hat * contact_hat
+    if w.stability_on == "label-contact":
+        return f_hat * (contact > SPREAD_THRESHOLD).to(f_hat.dtype)
+    raise ValueError(
+        f"stability_on must be 'predicted-contact' or 'label-contact', got {w.stability_on!r}"
+    )
