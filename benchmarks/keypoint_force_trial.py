@@ -159,14 +159,10 @@ def main() -> int:
 
     from forcegrasp.model.ablations import with_mean_force
     from forcegrasp.model.evaluate.benchmark import hands_from_method_output
-    from forcegrasp.model.force_aware import checkpoint_path, keypoints_for_maps, optimise_on_maps
-    from forcegrasp.model.generator.train import load_checkpoint
+    from forcegrasp.model.force_aware import keypoints_for_maps, optimise_on_maps
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.keypoints import CONTACT_THRESHOLD
-    from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 
-    model, bins = load_checkpoint(checkpoint_path())  # the expect variant samples again
-    reps = torch.as_tensor(bins.representatives, dtype=torch.float32)
     layer = HandLayer.default()
     rows = []
     for name, i, obj, seed, maps, mean_n, g in object_draws(args.set, args.rotations, args.seed):
@@ -178,15 +174,8 @@ def main() -> int:
                 f = with_mean_force(maps, mean_n).force
             elif v == "pred-level":
                 f = level_forces(maps.force, maps.contact, mean_n, CONTACT_THRESHOLD)
-            else:  # expect: the same draw again, decoded as an expectation
-                rot = rotation_to_down(unit_gravity(g))
-                pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)
-                nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)
-                out = model.sample_one_object(
-                    pts, nrm, 1, generator=torch.Generator().manual_seed(int(seed))
-                )
-                assert out.force_logits is not None
-                f = (torch.softmax(out.force_logits, -1) @ reps).numpy().astype(np.float64)
+            else:  # expect: the same draw, decoded as an expectation
+                f = maps.force_expected
             m = dataclasses.replace(maps, force=f)
             kps = keypoints_for_maps(obj, m, g)
             fit = kps

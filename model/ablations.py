@@ -52,7 +52,8 @@ def with_mean_force(maps: SampledMaps, mean_force_n: float) -> SampledMaps:
     """``maps`` with every point's force set to ``mean_force_n`` newtons (the average predictor)."""
     if not np.isfinite(mean_force_n) or mean_force_n < 0:
         raise ValueError(f"the mean force must be finite and >= 0 N, got {mean_force_n}")
-    return dataclasses.replace(maps, force=np.full(maps.contact.shape, float(mean_force_n)))
+    mean = np.full(maps.contact.shape, float(mean_force_n))
+    return dataclasses.replace(maps, force=mean, force_expected=mean.copy())
 
 
 def force_free_keypoints(obj: GraspObject, maps: SampledMaps, i: int) -> Any:

@@ -44,11 +44,14 @@ class SampledMaps:
     """Generator samples for one object. Shapes: B grasps, N points.
 
     contact (B, N) in [0, 1]; part (B, N) int 0..15; force (B, N) newtons (soft-argmax decoded),
-    None from a generator without the force branch (``GeneratorConfig.force_branch=False``)."""
+    None from a generator without the force branch (``GeneratorConfig.force_branch=False``);
+    force_expected (B, N) newtons, the same draw's expected force under its bin probabilities
+    (``sum_k p_k rep_k``, no sharpening), None where ``force`` is None or not computed."""
 
     contact: np.ndarray
     part: np.ndarray
     force: np.ndarray | None
+    force_expected: np.ndarray | None = None
 
 
 def sample_maps(
@@ -64,15 +67,19 @@ def sample_maps(
     pts = torch.as_tensor(obj.points @ rot.T, dtype=torch.float32)
     nrm = torch.as_tensor(obj.normals @ rot.T, dtype=torch.float32)
     out = model.sample_one_object(pts, nrm, n, generator=torch.Generator().manual_seed(int(seed)))
-    force = None
+    force = expected = None
     if out.force_logits is not None:
-        decoded = bins.decode(torch.softmax(out.force_logits, -1))
+        probs = torch.softmax(out.force_logits, -1)
+        decoded = bins.decode(probs)
         assert isinstance(decoded, torch.Tensor)
         force = decoded.numpy().astype(np.float64)
+        reps = torch.as_tensor(bins.representatives, dtype=probs.dtype)
+        expected = (probs @ reps).numpy().astype(np.float64)
     return SampledMaps(
         contact=out.contact.numpy().astype(np.float64),
         part=out.part.numpy().astype(np.int64),
         force=force,
+        force_expected=expected,
     )
 
 
@@ -149,11 +156,14 @@ def _with_rows(maps: SampledMaps, rows: list[int], new: SampledMaps) -> SampledM
     """``maps`` with its grasps ``rows`` replaced by the grasps of ``new`` (``len(rows)`` of them)."""
     contact, part = maps.contact.copy(), maps.part.copy()
     contact[rows], part[rows] = new.contact, new.part
-    force = None
+    force = expected = None
     if maps.force is not None and new.force is not None:
         force = maps.force.copy()
         force[rows] = new.force
-    return SampledMaps(contact=contact, part=part, force=force)
+    if maps.force_expected is not None and new.force_expected is not None:
+        expected = maps.force_expected.copy()
+        expected[rows] = new.force_expected
+    return SampledMaps(contact=contact, part=part, force=force, force_expected=expected)
 
 
 def draw_with_keypoints(

@@ -53,6 +53,27 @@ def test_sample_maps_shapes_ranges_and_seed(box) -> None:
     assert not np.array_equal(a.contact, c.contact)  # another seed, other latents
 
 
+def test_sample_maps_gives_the_expected_force_of_the_same_draw(box) -> None:
+    """``force_expected``: sum_k p_k rep_k of the draw's bin probabilities, within the bins'
+    range, and not the soft-argmax ``force`` (which sharpens the same probabilities)."""
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
+    bins = ForceBins()
+    a = sample_maps(model, bins, box, 2, np.array([0, 0, -9.81]), seed=5)
+    out = model.sample_one_object(
+        torch.as_tensor(box.points, dtype=torch.float32),
+        torch.as_tensor(box.normals, dtype=torch.float32),
+        2,
+        generator=torch.Generator().manual_seed(5),
+    )  # gravity is already -z: sample_maps turns nothing
+    probs = torch.softmax(out.force_logits, -1).numpy().astype(np.float64)
+    np.testing.assert_allclose(a.force_expected, probs @ bins.representatives, rtol=1e-5)
+    reps = bins.representatives
+    assert a.force_expected.min() >= reps.min() - 1e-9
+    assert a.force_expected.max() <= reps.max() + 1e-9
+    assert not np.allclose(a.force_expected, a.force)
+
+
 def test_sample_maps_turns_the_points_so_that_gravity_is_minus_z(box) -> None:
     """The network was trained with gravity -z: the maps for gravity g are the network's maps of
     the points turned by ``rotation_to_down(g)``, and another gravity gives other maps."""
