@@ -15,6 +15,10 @@ Closing settings (``--close NAME ...``, from ``CLOSINGS``; default ``c3``; none 
 2 mm target. Optimiser fits (``--fit NAME ...``, from ``FITS``; default ``base``, the paper's):
 other keypoint weights and keypoint target offsets.
 
+``--draws K``: K generator draws per object rotation instead of one; each force variant chooses
+its keypoints on every draw and keeps the draw of least keypoint stability energy
+(``force_aware.least_energy_draw``), which alone is optimised (variants named ``<forces>-d<K>``).
+
 Run: ``python benchmarks/finish_trial.py --set full --rotations 3 --out t.jsonl`` (``--shard 0/2``
 runs every second object rotation, for two processes); ``--summarize FILE...`` prints the paired
 comparison (``keypoint_force_trial.paired_summary``, base ``pred``).
@@ -56,6 +60,7 @@ def main() -> int:
     ap.add_argument("--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean"))
     ap.add_argument("--close", nargs="*", default=["c3"], choices=sorted(CLOSINGS))
     ap.add_argument("--fit", nargs="+", default=["base"], choices=list(FITS))
+    ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
     ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
     )
@@ -78,7 +83,12 @@ def main() -> int:
 
     from forcegrasp.model.ablations import with_mean_force
     from forcegrasp.model.evaluate.benchmark import hands_from_method_output
-    from forcegrasp.model.force_aware import keypoints_for_maps, optimise_on_maps
+    from forcegrasp.model.force_aware import (
+        force_keypoints,
+        least_energy_draw,
+        optimise_on_maps,
+        select_draws,
+    )
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.optimize import OptimConfig
     from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
@@ -87,21 +97,27 @@ def main() -> int:
     shard_i, shard_n = (int(x) for x in args.shard.split("/"))
     layer = HandLayer.default()
     rows: list[dict] = []
-    draws = object_draws(args.set, args.rotations, args.seed, (shard_i, shard_n))
+    draws = object_draws(args.set, args.rotations, args.seed, (shard_i, shard_n), args.draws)
     for name, i, obj, seed, maps, mean_n, g in draws:
         for fv, fit in ((fv, fit) for fv in args.forces for fit in args.fit):
             m = maps if fv == "pred" else with_mean_force(maps, mean_n)
             offset_m, kw = FITS[fit]
             t0 = time.perf_counter()
+            rule = force_keypoints(g)
+            every = [rule(obj, m, d) for d in range(args.draws)]
+            j = least_energy_draw(every)
+            m = select_draws(m, [j])
             kps = [
-                dataclasses.replace(kp, targets=kp.centres + offset_m * kp.normals)
-                for kp in keypoints_for_maps(obj, m, g)
+                dataclasses.replace(
+                    every[j], targets=every[j].centres + offset_m * every[j].normals
+                )
             ]
             res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
             dt = time.perf_counter() - t0
             meshes, _ = hands_from_method_output(res.hand)
             name_v = fv if fit == "base" else f"{fv}-{fit}"
-            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,
+            name_v += f"-d{args.draws}" if args.draws > 1 else ""
+            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy, "draw": j,
                     "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
             record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
             params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,

@@ -68,12 +68,12 @@ def shallow(rows: list[dict]) -> list[dict]:
 
 
 def object_draws(
-    which: str, rotations: int, seed: int, shard: tuple[int, int] = (0, 1)
+    which: str, rotations: int, seed: int, shard: tuple[int, int] = (0, 1), n_draws: int = 1
 ) -> Iterator[tuple[str, int, Any, int, Any, float, np.ndarray]]:
     """The trials' grasps: every object rotation of the tuning set ``which`` (``tune_synth``)
     with one draw of the shipped (or configured) generator, seeded per object rotation, so that
     every variant and every script sees the same draws. ``shard (i, n)``: only the object
-    rotations ``k`` with ``k % n == i``. Yields ``(name, i, obj, draw_seed, maps, mean_force_n,
+    rotations ``k`` with ``k % n == i``. ``n_draws``: the maps hold that many draws (rows). Yields ``(name, i, obj, draw_seed, maps, mean_force_n,
     gravity_mps2)``."""
     from tune_synth import objects
 
@@ -94,7 +94,7 @@ def object_draws(
                 continue
             obj = load_object(src, gravity=gravity_in_file_frame(r), name=name)
             draw_seed = zlib.crc32(f"{seed}:{name}:{i}".encode())
-            maps = sample_maps(model, bins, obj, 1, g, draw_seed)
+            maps = sample_maps(model, bins, obj, n_draws, g, draw_seed)
             assert maps.force is not None
             yield name, i, obj, draw_seed, maps, mean_n, g
 

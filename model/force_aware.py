@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -147,9 +147,35 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
     return keypoints_by_rule(obj, maps, force_keypoints(gravity_mps2))
 
 
+def least_energy_draw(kps: Sequence[Any], tie_tol: float = 1e-9) -> int:
+    """The index of the keypoint selection of least stability energy among ``kps`` (one per draw
+    of the same grasp; None for a draw without keypoints, never chosen); ties (within
+    ``tie_tol``) go to the first. Raises ``ValueError`` when every entry is None."""
+    energies = [np.inf if k is None else float(k.energy) for k in kps]
+    if not np.isfinite(energies).any():
+        raise ValueError("no draw has keypoints")
+    least = min(energies)
+    return next(i for i, e in enumerate(energies) if e <= least + tie_tol)
+
+
 def redraw_seed(seed: int, round_: int) -> int:
     """The sampling seed of redraw round ``round_`` (1, 2, ...) of a request seeded ``seed``."""
     return zlib.crc32(f"{int(seed)}:redraw:{int(round_)}".encode())
+
+
+def select_draws(maps: SampledMaps, rows: Sequence[int]) -> SampledMaps:
+    """The grasps ``rows`` of ``maps``, in that order (every map follows)."""
+    idx = np.asarray(rows, dtype=np.int64)
+
+    def pick(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else a[idx]
+
+    return SampledMaps(
+        contact=maps.contact[idx],
+        part=maps.part[idx],
+        force=pick(maps.force),
+        force_expected=pick(maps.force_expected),
+    )
 
 
 def _with_rows(maps: SampledMaps, rows: list[int], new: SampledMaps) -> SampledMaps:
