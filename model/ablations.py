@@ -99,9 +99,11 @@ def avg_force_grasps(
     seed: int,
     layer: Any = None,
     optim_config: Any = None,
+    draws_per_grasp: int = 1,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """``n`` grasps of the ``avg-force`` ablation: the full method on maps whose forces are all
-    ``mean_force_n`` newtons."""
+    ``mean_force_n`` newtons (with ``draws_per_grasp`` > 1, the least-energy draw chosen with
+    those forces)."""
     g_mps2 = gravity_from_direction(gravity)
     maps, kps = draw_with_keypoints(
         model,
@@ -112,5 +114,6 @@ def avg_force_grasps(
         seed,
         force_keypoints(g_mps2),
         prepare=lambda m: with_mean_force(m, mean_force_n),
+        draws_per_grasp=draws_per_grasp,
     )
     return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)

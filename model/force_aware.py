@@ -101,6 +101,13 @@ REDRAW_ROUNDS = 3
 """A grasp whose sampled maps give no keypoint is drawn again, with a fresh seed, up to this many
 times before the request fails (``draw_with_keypoints``)."""
 
+DRAWS_PER_GRASP = 8
+"""Generator draws per returned grasp of ``force-aware`` and ``avg-force``: each grasp keeps the draw
+whose keypoints have the least stability energy (``draw_with_keypoints``). 8, as
+``methods.checked.CANDIDATES_PER_GRASP``, not tuned. On 160 training-object grasps it raised the
+stable share from 62.5 to 80.0 % and the 1 s share from 33.8 to 48.8 %
+(``benchmarks/results/draw_selection_trial``); 1 is the paper's single draw."""
+
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
 give no keypoint."""
@@ -202,12 +209,26 @@ def draw_with_keypoints(
     rule: KeypointRule,
     prepare: Callable[[SampledMaps], SampledMaps] | None = None,
     rounds: int = REDRAW_ROUNDS,
+    draws_per_grasp: int = 1,
 ) -> tuple[SampledMaps, list[Any]]:
     """``n`` grasps' maps (``sample_maps``, then ``prepare`` when given) and their keypoints by
     ``rule``. A grasp whose maps give no keypoint is drawn again (seed ``redraw_seed(seed, r)`` in
     round ``r``), up to ``rounds`` times, so that one empty draw does not fail the request; the
     other grasps keep their first draw. Raises ``NoContactPredicted`` for a grasp still empty after
-    the last round."""
+    the last round.
+
+    ``draws_per_grasp`` K > 1: ``n K`` draws (as above), and grasp ``i`` keeps the draw of least
+    keypoint stability energy among draws ``i K .. i K + K - 1`` (``least_energy_draw``); the rule
+    must give keypoints with an ``energy`` (the force rules)."""
+    if draws_per_grasp < 1:
+        raise ValueError(f"draws_per_grasp must be >= 1, got {draws_per_grasp}")
+    if draws_per_grasp > 1:
+        k = draws_per_grasp
+        pool, pool_kps = draw_with_keypoints(
+            model, bins, obj, n * k, gravity_mps2, seed, rule, prepare, rounds
+        )
+        rows = [i * k + least_energy_draw(pool_kps[i * k : (i + 1) * k]) for i in range(n)]
+        return select_draws(pool, rows), [pool_kps[r] for r in rows]
 
     def draw(k: int, s: int) -> SampledMaps:
         m = sample_maps(model, bins, obj, k, gravity_mps2, s)
@@ -238,12 +259,17 @@ def force_aware_grasps(
     seed: int,
     layer: Any = None,
     optim_config: Any = None,
+    draws_per_grasp: int = 1,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
-    ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it). Empty draws are drawn again
+    ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it). Empty draws are drawn again,
+    and with ``draws_per_grasp`` K > 1 each grasp keeps the least-energy of K draws
     (``draw_with_keypoints``)."""
     g_mps2 = gravity_from_direction(gravity)
-    maps, kps = draw_with_keypoints(model, bins, obj, n, g_mps2, seed, force_keypoints(g_mps2))
+    maps, kps = draw_with_keypoints(
+        model, bins, obj, n, g_mps2, seed, force_keypoints(g_mps2),
+        draws_per_grasp=draws_per_grasp,
+    )  # fmt: skip
     return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -15,6 +17,7 @@ from forcegrasp.model.force_aware import (
     force_aware_grasps,
     force_keypoints,
     keypoints_for_maps,
+    least_energy_draw,
     redraw_seed,
     sample_maps,
 )
@@ -192,3 +195,32 @@ def test_a_grasp_empty_in_every_round_fails_clearly(box) -> None:
     with pytest.raises(NoContactPredicted, match=f"grasp 0: .* after {REDRAW_ROUNDS} redraws"):
         draw_with_keypoints(model, ForceBins(), box, 2, down, 5, never)
     assert calls == [0, 1] + [0] * REDRAW_ROUNDS
+
+
+def test_least_energy_draw_takes_the_first_of_the_least() -> None:
+    kp = [SimpleNamespace(energy=e) for e in (3.0, 0.0, 2.0, 0.0)]
+    assert least_energy_draw(kp) == 1
+    assert least_energy_draw([None, kp[2], kp[0]]) == 1
+    with pytest.raises(ValueError, match="no draw"):
+        least_energy_draw([None, None])
+
+
+def test_draws_per_grasp_keeps_the_least_energy_draw_of_each_grasp(box) -> None:
+    """K draws per grasp: the n K draws of the same seed, and grasp i keeps the draw of least
+    keypoint energy in its block of K, with its own maps and keypoints."""
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
+    bins, down, k = ForceBins(), np.array([0, 0, -9.81]), 3
+    energies = iter([5.0, 1.0, 4.0, 0.0, 7.0, 0.0])  # grasp 0 keeps draw 1, grasp 1 draw 3
+
+    def rule(obj, maps, i):
+        return SimpleNamespace(parts=np.array([i]), energy=next(energies), draw=i)
+
+    maps, kps = draw_with_keypoints(model, bins, box, 2, down, 5, rule, draws_per_grasp=k)
+    assert [kp.draw for kp in kps] == [1, 3]
+    pool = sample_maps(model, bins, box, 2 * k, down, seed=5)
+    np.testing.assert_array_equal(maps.contact, pool.contact[[1, 3]])
+    np.testing.assert_array_equal(maps.force, pool.force[[1, 3]])
+    np.testing.assert_array_equal(maps.force_expected, pool.force_expected[[1, 3]])
+    with pytest.raises(ValueError, match="draws_per_grasp"):
+        draw_with_keypoints(model, bins, box, 2, down, 5, rule, draws_per_grasp=0)

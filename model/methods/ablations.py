@@ -68,9 +68,17 @@ class NoForceMethod:
 
 
 class AvgForceMethod:
-    """The force-aware checkpoint with its forces replaced by the training mean contact force."""
+    """The force-aware checkpoint with its forces replaced by the training mean contact force; the
+    same choice among ``draws_per_grasp`` draws as ``force-aware``, by the energy of those forces."""
 
     name = "avg-force"
+
+    def __init__(self, draws_per_grasp: int | None = None) -> None:
+        from forcegrasp.model.force_aware import DRAWS_PER_GRASP
+
+        self.draws_per_grasp = DRAWS_PER_GRASP if draws_per_grasp is None else draws_per_grasp
+        if self.draws_per_grasp < 1:
+            raise ValueError("draws_per_grasp must be >= 1")
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path
@@ -97,8 +105,9 @@ class AvgForceMethod:
         from forcegrasp.model.ablations import avg_force_grasps
 
         maps, kps, res = avg_force_grasps(
-            self._model, self._bins, self._mean, obj, n, gravity, seed, layer=hand_layer()
-        )
+            self._model, self._bins, self._mean, obj, n, gravity, seed, layer=hand_layer(),
+            draws_per_grasp=self.draws_per_grasp,
+        )  # fmt: skip
         if progress is not None:
             progress(1.0)
         return _grasps(maps, kps, res, n, with_forces=True)

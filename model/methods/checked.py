@@ -134,13 +134,15 @@ class CheckedMethod:
         return select_grasps(pool, order[:n])
 
 
-def checked(method_class: type, six_directions: bool = True) -> Callable[[], CheckedMethod]:
-    """The registry's factory of the checked variant of ``method_class`` (a method class with a
-    ``name``), or of its ``-held`` variant when ``six_directions`` is False; it carries the
-    ``ranking_note`` that the benchmark prints beside its figures."""
+def checked(
+    method_class: type, six_directions: bool = True, **base_kwargs: Any
+) -> Callable[[], CheckedMethod]:
+    """The registry's factory of the checked variant of ``method_class(**base_kwargs)`` (a method
+    class with a ``name``), or of its ``-held`` variant when ``six_directions`` is False; it carries
+    the ``ranking_note`` that the benchmark prints beside its figures."""
 
     def make() -> CheckedMethod:
-        return CheckedMethod(method_class(), six_directions=six_directions)
+        return CheckedMethod(method_class(**base_kwargs), six_directions=six_directions)
 
     note = RANKING_NOTE if six_directions else HELD_NOTE
     make.ranking_note = note.format(name=variant_name(method_class.name, six_directions))  # type: ignore[attr-defined]

@@ -15,9 +15,18 @@ from forcegrasp.model.objects.types import GraspObject
 
 
 class ForceAwareMethod:
-    """The paper's method with the checkpoint of ``force_aware.checkpoint_path()``."""
+    """The paper's method with the checkpoint of ``force_aware.checkpoint_path()``;
+    ``draws_per_grasp`` generator draws per grasp, the one of least keypoint stability energy kept
+    (default ``force_aware.DRAWS_PER_GRASP``; 1: the paper's single draw)."""
 
     name = "force-aware"
+
+    def __init__(self, draws_per_grasp: int | None = None) -> None:
+        from forcegrasp.model.force_aware import DRAWS_PER_GRASP
+
+        self.draws_per_grasp = DRAWS_PER_GRASP if draws_per_grasp is None else draws_per_grasp
+        if self.draws_per_grasp < 1:
+            raise ValueError("draws_per_grasp must be >= 1")
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path
@@ -35,8 +44,9 @@ class ForceAwareMethod:
         from forcegrasp.model.force_aware import force_aware_grasps
 
         maps, kps, res = force_aware_grasps(
-            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer()
-        )
+            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer(),
+            draws_per_grasp=self.draws_per_grasp,
+        )  # fmt: skip
         if progress is not None:
             progress(1.0)
         return CanonicalGrasps(

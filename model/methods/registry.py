@@ -7,7 +7,9 @@ builds and loads it once per process. Built in: ``physics``, ``physics-checked``
 exists (``register_force_aware``), and the ablation ``no-force`` when a no-force checkpoint exists
 (``register_ablations``); each of these three generator methods also as ``<name>-checked``, its
 candidates ranked by the MuJoCo hold test (``methods.checked``), and as ``<name>-held``, the same
-ranking with the hold test under the request's gravity only.
+ranking with the hold test under the request's gravity only. ``force-aware`` and ``avg-force``
+keep the least-energy of ``force_aware.DRAWS_PER_GRASP`` generator draws per grasp; their checked
+and held variants rank single draws (the candidates they were measured with).
 """
 
 from __future__ import annotations
@@ -126,8 +128,10 @@ def register_force_aware() -> None:
     checkpoint exists (shipped or configured)."""
     if checkpoint_exists():
         register_method("force-aware", ForceAwareMethod)
-        register_method("force-aware-checked", checked(ForceAwareMethod))
-        register_method("force-aware-held", checked(ForceAwareMethod, six_directions=False))
+        register_method("force-aware-checked", checked(ForceAwareMethod, draws_per_grasp=1))
+        register_method(
+            "force-aware-held", checked(ForceAwareMethod, six_directions=False, draws_per_grasp=1)
+        )
 
 
 def register_ablations() -> None:
@@ -136,8 +140,10 @@ def register_ablations() -> None:
     (``$FORCEGRASP_NO_FORCE_CHECKPOINT`` or the shipped ``no_force.pt``)."""
     if checkpoint_exists():
         register_method("avg-force", AvgForceMethod)
-        register_method("avg-force-checked", checked(AvgForceMethod))
-        register_method("avg-force-held", checked(AvgForceMethod, six_directions=False))
+        register_method("avg-force-checked", checked(AvgForceMethod, draws_per_grasp=1))
+        register_method(
+            "avg-force-held", checked(AvgForceMethod, six_directions=False, draws_per_grasp=1)
+        )
     if no_force_checkpoint_exists():
         register_method("no-force", NoForceMethod)
         register_method("no-force-checked", checked(NoForceMethod))
