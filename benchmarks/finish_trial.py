@@ -62,6 +62,11 @@ def main() -> int:
     ap.add_argument("--fit", nargs="+", default=["base"], choices=list(FITS))
     ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
     ap.add_argument(
+        "--select", nargs="+", default=["energy"], choices=("energy", "six-tie", "six-sum"),
+        help="how the draw is chosen: least energy; ties broken by the six-direction energy; "
+        "least energy plus six-direction energy",
+    )  # fmt: skip
+    ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
     )
     ap.add_argument("--out", default=None, help="JSON lines of every grasp")
@@ -88,6 +93,7 @@ def main() -> int:
         least_energy_draw,
         optimise_on_maps,
         select_draws,
+        six_direction_energy,
     )
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.optimize import OptimConfig
@@ -99,13 +105,22 @@ def main() -> int:
     rows: list[dict] = []
     draws = object_draws(args.set, args.rotations, args.seed, (shard_i, shard_n), args.draws)
     for name, i, obj, seed, maps, mean_n, g in draws:
-        for fv, fit in ((fv, fit) for fv in args.forces for fit in args.fit):
+        combos = ((fv, fit, sel) for fv in args.forces for fit in args.fit for sel in args.select)
+        for fv, fit, sel in combos:
             m = maps if fv == "pred" else with_mean_force(maps, mean_n)
             offset_m, kw = FITS[fit]
             t0 = time.perf_counter()
             rule = force_keypoints(g)
             every = [rule(obj, m, d) for d in range(args.draws)]
             j = least_energy_draw(every)
+            if sel != "energy":
+                six = [np.inf if k is None else six_direction_energy(k, obj, g) for k in every]
+                e = np.array([np.inf if k is None else float(k.energy) for k in every])
+                if sel == "six-tie":
+                    tied = np.nonzero(e <= e.min() + 1e-9)[0]
+                    j = int(tied[np.argmin([six[t] for t in tied])])
+                else:
+                    j = int(np.argmin(e + np.array(six)))
             m = select_draws(m, [j])
             kps = [
                 dataclasses.replace(
@@ -117,6 +132,7 @@ def main() -> int:
             meshes, _ = hands_from_method_output(res.hand)
             name_v = fv if fit == "base" else f"{fv}-{fit}"
             name_v += f"-d{args.draws}" if args.draws > 1 else ""
+            name_v += f"-{sel}" if sel != "energy" else ""
             base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy, "draw": j,
                     "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
             record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
