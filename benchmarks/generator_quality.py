@@ -28,7 +28,9 @@ Run: ``python benchmarks/generator_quality.py CHECKPOINT --data data/v2 --out DI
    one prior draw each, keypoints as the method chooses them; success = at least one keypoint (no
    ``NoContactPredicted``) [>= 95 %], and the share with all 3.
 4. Seconds per grasp of generator + keypoints + optimiser at batch 16 on one thread, on the first
-   held-out object (a training object, not a benchmark one) [<= 1 s]: wall time, and the
+   held-out object (a training object, not a benchmark one) [<= 1 s], with as many draws per grasp
+   as the method makes (``force_aware.DRAWS_PER_GRASP`` with the force branch, else 1; the
+   least-energy draw is optimised): wall time, and the
    process's CPU time (the machine is shared: wall time counts the others' load too).
 
 5. Reconstruction through the posterior (the training pass: the encoder sees the label's maps),
@@ -200,10 +202,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         object_rotations,
     )
     from forcegrasp.model.force_aware import (
+        DRAWS_PER_GRASP,
         NoContactPredicted,
         keypoints_for_maps,
+        least_energy_draw,
         optimise_on_maps,
         sample_maps,
+        select_draws,
     )
     from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
     from forcegrasp.model.hand import HandLayer
@@ -325,16 +330,23 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         r, obj = next(iter(geoms.values()))
         obj.sdf(torch.zeros(1, 3))  # the SDF is built once per object, outside the timing
         b = args.timing_batch
+        k = DRAWS_PER_GRASP if has_force else 1  # as the methods draw: force-aware, no-force
         c0, t0 = time.process_time(), time.perf_counter()
-        maps = sample_maps(model, bins, obj, b, down, seed=args.seed)
+        pool = sample_maps(model, bins, obj, b * k, down, seed=args.seed)
         t1 = time.perf_counter()
         try:
-            kps = keypoints(obj, maps)
+            every = keypoints(obj, pool)
+            rows = (
+                [i * k + least_energy_draw(every[i * k : (i + 1) * k]) for i in range(b)]
+                if k > 1
+                else list(range(b))
+            )
+            maps, kps = select_draws(pool, rows), [every[j] for j in rows]
             t2 = time.perf_counter()
             optimise_on_maps(obj, maps, kps, seed=args.seed, layer=layer)
             t3, c3 = time.perf_counter(), time.process_time()
             timing = {
-                "object": r.object_label, "batch": b, "threads": 1,
+                "object": r.object_label, "batch": b, "threads": 1, "draws_per_grasp": k,
                 "generator_s": t1 - t0, "keypoints_s": t2 - t1, "optimiser_s": t3 - t2,
                 "seconds_per_grasp": (t3 - t0) / b, "cpu_seconds_per_grasp": (c3 - c0) / b,
             }  # fmt: skip
@@ -487,7 +499,8 @@ def to_markdown(res: dict[str, Any]) -> str:
         lines.append(f"failed on {t['object']}: {t['failed']}")
     else:
         lines.append(
-            f"{t['seconds_per_grasp']:.2f} s per grasp on {t['object']} (batch {t['batch']}: "
+            f"{t['seconds_per_grasp']:.2f} s per grasp on {t['object']} (batch {t['batch']}, "
+            f"{t.get('draws_per_grasp', 1)} draws per grasp: "
             f"generator {t['generator_s']:.2f} s, keypoints {t['keypoints_s']:.2f} s, "
             f"optimiser {t['optimiser_s']:.2f} s); CPU time of this process "
             f"{t['cpu_seconds_per_grasp']:.2f} s per grasp (wall time counts the machine's other "
