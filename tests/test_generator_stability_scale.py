@@ -27,16 +27,24 @@ from forcegrasp.model.generator.train import CONFIGS
 from forcegrasp.model.stability import stability_loss
 
 
-def _contact_grads(w: LossWeights) -> tuple[float, float, float]:
-    """(stability loss, |d stability part / d contact_hat|, |d contact term / d contact_hat|) on a
-    blurred prediction (0.1 everywhere, bin 3 (a small force) at every point) of two spheres."""
+def _two_spheres() -> tuple[
+    torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, ForceBins
+]:
+    """Two labelled sphere samples as a batch: points, normals (2, N, 3), contact, part, force
+    (2, N), and the force bins fitted to them."""
     s = [_sphere_sample(i) for i in range(2)]
     pts = torch.as_tensor(np.stack([x.points for x in s]))
     nrm = torch.as_tensor(np.stack([x.normals for x in s]))
     c = torch.as_tensor(np.stack([x.contact for x in s]))
     part = torch.as_tensor(np.stack([x.part for x in s]))
     f = torch.as_tensor(np.stack([x.force for x in s]))
-    bins = ForceBins.fit(f.numpy().ravel(), c.numpy().ravel())
+    return pts, nrm, c, part, f, ForceBins.fit(f.numpy().ravel(), c.numpy().ravel())
+
+
+def _contact_grads(w: LossWeights) -> tuple[float, float, float]:
+    """(stability loss, |d stability part / d contact_hat|, |d contact term / d contact_hat|) on a
+    blurred prediction (0.1 everywhere, bin 3 (a small force) at every point) of two spheres."""
+    pts, nrm, c, part, f, bins = _two_spheres()
     c_hat = torch.full_like(c, 0.1, requires_grad=True)
     logits = torch.zeros(2, c.shape[1], bins.n_bins)
     logits[..., 3] = 3.0
@@ -81,13 +89,7 @@ def test_label_contact_stability_reaches_the_forces_only() -> None:
     """``stability_on="label-contact"``: the term judges F_hat on the labelled contact points, so
     it sends no gradient to the contact map, still some to the force logits, and points outside the
     labelled contact carry no force in it."""
-    s = [_sphere_sample(i) for i in range(2)]
-    pts = torch.as_tensor(np.stack([x.points for x in s]))
-    nrm = torch.as_tensor(np.stack([x.normals for x in s]))
-    c = torch.as_tensor(np.stack([x.contact for x in s]))
-    part = torch.as_tensor(np.stack([x.part for x in s]))
-    f = torch.as_tensor(np.stack([x.force for x in s]))
-    bins = ForceBins.fit(f.numpy().ravel(), c.numpy().ravel())
+    pts, nrm, c, part, f, bins = _two_spheres()
     grads = {}
     for on in ("predicted-contact", "label-contact"):
         c_hat = torch.full_like(c, 0.1, requires_grad=True)
