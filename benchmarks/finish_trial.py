@@ -31,6 +31,7 @@ import dataclasses
 import json
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -50,6 +51,33 @@ FITS: dict[str, tuple[float, dict]] = {
     "off2-kp1": (0.002, {"w_kp": 1.0}),
     "off1-kp1": (0.001, {"w_kp": 1.0}),
 }
+
+
+def six_direction_energy(kp: Any, obj: Any, gravity_mps2: np.ndarray) -> float:
+    """The stability energies of keypoint selection ``kp`` (its centres, normals and forces) summed
+    over six gravity directions of the same magnitude as ``gravity_mps2 (3,)``: ``+-g`` and
+    ``+-`` two unit directions orthogonal to it (a fixed frame about ``g``: a method does not know
+    the world's other axes). Inertia as in keypoint selection (over ``obj.points``). 0 means the
+    keypoints hold the object however gravity is turned among those six. For ``--select six-tie``
+    and ``six-sum`` (trialled, not adopted: ``results/draw_selection_trial/report.md``)."""
+    from forcegrasp.model.stability import default_inertia, stability_energy_many
+
+    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
+    mag = float(np.linalg.norm(g))
+    e0 = g / mag
+    helper = np.eye(3)[int(np.argmin(np.abs(e0)))]
+    e1 = np.cross(e0, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(e0, e1)
+    inertia = float(default_inertia(obj.points, np.zeros(3), 1.0)) or 1.0
+    problem = [(np.asarray(kp.centres), np.asarray(kp.normals), np.asarray(kp.forces))]
+    total = 0.0
+    for d in (e0, -e0, e1, -e1, e2, -e2):
+        res = stability_energy_many(
+            problem, gravity_mps2=mag * d, inertia=inertia, allow_weak_gravity=True
+        )
+        total += float(res.energy[0])
+    return total
 
 
 def main() -> int:
@@ -93,7 +121,6 @@ def main() -> int:
         least_energy_draw,
         optimise_on_maps,
         select_draws,
-        six_direction_energy,
     )
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.optimize import OptimConfig

@@ -165,32 +165,6 @@ def least_energy_draw(kps: Sequence[Any], tie_tol: float = 1e-9) -> int:
     return next(i for i, e in enumerate(energies) if e <= least + tie_tol)
 
 
-def six_direction_energy(kp: Any, obj: GraspObject, gravity_mps2: np.ndarray) -> float:
-    """The stability energies of keypoint selection ``kp`` (its centres, normals and forces) summed
-    over six gravity directions of the same magnitude as ``gravity_mps2 (3,)``: ``+-g`` and
-    ``+-`` two unit directions orthogonal to it (a fixed frame about ``g``; the method does not know
-    the world's other axes). Inertia as in keypoint selection (over ``obj.points``). 0 means the
-    keypoints hold the object however gravity is turned among those six."""
-    from forcegrasp.model.stability import default_inertia, stability_energy_many
-
-    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
-    mag = float(np.linalg.norm(g))
-    e0 = g / mag
-    helper = np.eye(3)[int(np.argmin(np.abs(e0)))]
-    e1 = np.cross(e0, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(e0, e1)
-    inertia = float(default_inertia(obj.points, np.zeros(3), 1.0)) or 1.0
-    problem = [(np.asarray(kp.centres), np.asarray(kp.normals), np.asarray(kp.forces))]
-    total = 0.0
-    for d in (e0, -e0, e1, -e1, e2, -e2):
-        res = stability_energy_many(
-            problem, gravity_mps2=mag * d, inertia=inertia, allow_weak_gravity=True
-        )
-        total += float(res.energy[0])
-    return total
-
-
 def redraw_seed(seed: int, round_: int) -> int:
     """The sampling seed of redraw round ``round_`` (1, 2, ...) of a request seeded ``seed``."""
     return zlib.crc32(f"{int(seed)}:redraw:{int(round_)}".encode())
