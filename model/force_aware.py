@@ -222,17 +222,18 @@ def draw_with_keypoints(
     must give keypoints with an ``energy`` (the force rules)."""
     if draws_per_grasp < 1:
         raise ValueError(f"draws_per_grasp must be >= 1, got {draws_per_grasp}")
-    if draws_per_grasp > 1:
-        k = draws_per_grasp
-        pool, pool_kps = draw_with_keypoints(
-            model, bins, obj, n * k, gravity_mps2, seed, rule, prepare, rounds
-        )
-        rows = [i * k + least_energy_draw(pool_kps[i * k : (i + 1) * k]) for i in range(n)]
-        return select_draws(pool, rows), [pool_kps[r] for r in rows]
 
     def draw(k: int, s: int) -> SampledMaps:
         m = sample_maps(model, bins, obj, k, gravity_mps2, s)
         return prepare(m) if prepare is not None else m
+
+    if draws_per_grasp > 1:
+        return _least_energy_of_draws(
+            draw(n * draws_per_grasp, seed), n, draws_per_grasp, obj, rule,
+            lambda m: draw_with_keypoints(
+                model, bins, obj, m, gravity_mps2, redraw_seed(seed, 1), rule, prepare, rounds
+            ),
+        )  # fmt: skip
 
     maps = draw(n, seed)
     kps = [rule(obj, maps, i) for i in range(n)]
@@ -247,6 +248,44 @@ def draw_with_keypoints(
     for i, kp in enumerate(kps):
         if kp is None:
             raise NoContactPredicted.for_grasp(i, maps.contact[i], rounds)
+    return maps, kps
+
+
+def _least_energy_of_draws(
+    pool: SampledMaps,
+    n: int,
+    k: int,
+    obj: GraspObject,
+    rule: KeypointRule,
+    redraw: Callable[[int], tuple[SampledMaps, list[Any]]],
+    tie_tol: float = 1e-9,
+) -> tuple[SampledMaps, list[Any]]:
+    """For each grasp ``i`` of ``n``, the least-energy keypoint selection among draws ``i k .. i k +
+    k - 1`` of ``pool``, ties to the first (``least_energy_draw``'s choice, but for chains of
+    near-ties within ``tie_tol``). The draws are judged in order and a grasp stops at its first
+    draw of energy <= ``tie_tol``, since no later draw can beat it (energies are >= 0). Grasps whose ``k`` draws all give no keypoint are drawn again through
+    ``redraw(count)`` (one draw each, with ``draw_with_keypoints``'s redraw rounds)."""
+    rows: list[int | None] = []
+    kps: list[Any] = []
+    for i in range(n):
+        best, best_e = None, np.inf
+        for d in range(i * k, (i + 1) * k):
+            kp = rule(obj, pool, d)
+            if kp is None:
+                continue
+            if best is None or float(kp.energy) < best_e - tie_tol:
+                best, best_e = (d, kp), float(kp.energy)
+            if best_e <= tie_tol:
+                break
+        rows.append(None if best is None else best[0])
+        kps.append(None if best is None else best[1])
+    empty = [i for i, r in enumerate(rows) if r is None]
+    maps = select_draws(pool, [r if r is not None else 0 for r in rows])
+    if empty:
+        new, new_kps = redraw(len(empty))
+        maps = _with_rows(maps, empty, new)
+        for j, i in enumerate(empty):
+            kps[i] = new_kps[j]
     return maps, kps
 
 

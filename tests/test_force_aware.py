@@ -213,14 +213,39 @@ def test_draws_per_grasp_keeps_the_least_energy_draw_of_each_grasp(box) -> None:
     bins, down, k = ForceBins(), np.array([0, 0, -9.81]), 3
     energies = iter([5.0, 1.0, 4.0, 0.0, 7.0, 0.0])  # grasp 0 keeps draw 1, grasp 1 draw 3
 
+    seen: list[int] = []
+
     def rule(obj, maps, i):
+        seen.append(i)
         return SimpleNamespace(parts=np.array([i]), energy=next(energies), draw=i)
 
     maps, kps = draw_with_keypoints(model, bins, box, 2, down, 5, rule, draws_per_grasp=k)
     assert [kp.draw for kp in kps] == [1, 3]
+    assert seen == [0, 1, 2, 3]  # grasp 1 stops at its first draw that holds (energy 0)
     pool = sample_maps(model, bins, box, 2 * k, down, seed=5)
     np.testing.assert_array_equal(maps.contact, pool.contact[[1, 3]])
     np.testing.assert_array_equal(maps.force, pool.force[[1, 3]])
     np.testing.assert_array_equal(maps.force_expected, pool.force_expected[[1, 3]])
     with pytest.raises(ValueError, match="draws_per_grasp"):
         draw_with_keypoints(model, bins, box, 2, down, 5, rule, draws_per_grasp=0)
+
+
+def test_a_grasp_whose_draws_are_all_empty_is_drawn_again(box) -> None:
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(TINY_GENERATOR).eval()
+    bins, down, k = ForceBins(), np.array([0, 0, -9.81]), 2
+    calls: list[int] = []
+
+    def rule(obj, maps, i):  # the first 4 calls: grasp 0's two draws empty, grasp 1's two not
+        calls.append(i)
+        if len(calls) <= 2:
+            return None
+        return SimpleNamespace(parts=np.array([i]), energy=1.0, call=len(calls))
+
+    maps, kps = draw_with_keypoints(model, bins, box, 2, down, 5, rule, draws_per_grasp=k)
+    assert calls == [0, 1, 2, 3, 0]  # then one redraw for grasp 0 (row 0 of the redraw)
+    assert kps[1].call == 3 and kps[0].call == 5
+    again = sample_maps(model, bins, box, 1, down, seed=redraw_seed(5, 1))
+    np.testing.assert_array_equal(maps.contact[0], again.contact[0])
+    pool = sample_maps(model, bins, box, 2 * k, down, seed=5)
+    np.testing.assert_array_equal(maps.contact[1], pool.contact[2])
