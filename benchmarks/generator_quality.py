@@ -204,11 +204,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from forcegrasp.model.force_aware import (
         DRAWS_PER_GRASP,
         NoContactPredicted,
+        draw_with_keypoints,
+        force_keypoints,
         keypoints_for_maps,
-        least_energy_draw,
+        least_energy_of_draws,
         optimise_on_maps,
         sample_maps,
-        select_draws,
     )
     from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
     from forcegrasp.model.hand import HandLayer
@@ -335,13 +336,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         pool = sample_maps(model, bins, obj, b * k, down, seed=args.seed)
         t1 = time.perf_counter()
         try:
-            every = keypoints(obj, pool)
-            rows = (
-                [i * k + least_energy_draw(every[i * k : (i + 1) * k]) for i in range(b)]
-                if k > 1
-                else list(range(b))
-            )
-            maps, kps = select_draws(pool, rows), [every[j] for j in rows]
+            if k > 1:  # the methods' choice among draws (force_aware.draw_with_keypoints)
+                maps, kps = least_energy_of_draws(
+                    pool, b, k, obj, force_keypoints(down),
+                    lambda m: draw_with_keypoints(
+                        model, bins, obj, m, down, args.seed + 1, force_keypoints(down)
+                    ),
+                )  # fmt: skip
+            else:
+                maps, kps = pool, keypoints(obj, pool)
             t2 = time.perf_counter()
             optimise_on_maps(obj, maps, kps, seed=args.seed, layer=layer)
             t3, c3 = time.perf_counter(), time.process_time()

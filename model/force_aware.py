@@ -228,7 +228,7 @@ def draw_with_keypoints(
         return prepare(m) if prepare is not None else m
 
     if draws_per_grasp > 1:
-        return _least_energy_of_draws(
+        return least_energy_of_draws(
             draw(n * draws_per_grasp, seed), n, draws_per_grasp, obj, rule,
             lambda m: draw_with_keypoints(
                 model, bins, obj, m, gravity_mps2, redraw_seed(seed, 1), rule, prepare, rounds
@@ -251,7 +251,7 @@ def draw_with_keypoints(
     return maps, kps
 
 
-def _least_energy_of_draws(
+def least_energy_of_draws(
     pool: SampledMaps,
     n: int,
     k: int,
