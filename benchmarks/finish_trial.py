@@ -80,6 +80,19 @@ def six_direction_energy(kp: Any, obj: Any, gravity_mps2: np.ndarray) -> float:
     return total
 
 
+THUMB_PARTS = (13, 14, 15)  # hand.constants: joints 13-15 are the thumb's, 0 the palm
+
+
+def keypoint_opposition(kp: Any) -> bool:
+    """Whether keypoint selection ``kp`` has a thumb part and a finger part (not the palm) whose
+    object normals are more than 90 degrees apart (the thumb opposing a finger across the object)."""
+    parts = np.asarray(kp.parts)
+    normals = np.asarray(kp.normals)
+    thumb = [i for i, p in enumerate(parts) if p in THUMB_PARTS]
+    finger = [i for i, p in enumerate(parts) if 0 < p < THUMB_PARTS[0]]
+    return any(float(normals[a] @ normals[b]) < 0.0 for a in thumb for b in finger)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--set", choices=("small", "full"), default="small")
@@ -90,9 +103,11 @@ def main() -> int:
     ap.add_argument("--fit", nargs="+", default=["base"], choices=list(FITS))
     ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
     ap.add_argument(
-        "--select", nargs="+", default=["energy"], choices=("energy", "six-tie", "six-sum"),
+        "--select", nargs="+", default=["energy"],
+        choices=("energy", "six-tie", "six-sum", "opp-tie"),
         help="how the draw is chosen: least energy; ties broken by the six-direction energy; "
-        "least energy plus six-direction energy",
+        "least energy plus six-direction energy; ties to the first draw whose keypoints oppose "
+        "the thumb to a finger (keypoint_opposition)",
     )  # fmt: skip
     ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
@@ -141,11 +156,18 @@ def main() -> int:
             every = [rule(obj, m, d) for d in range(args.draws)]
             j = least_energy_draw(every)
             if sel != "energy":
-                six = [np.inf if k is None else six_direction_energy(k, obj, g) for k in every]
+                six = (
+                    [np.inf if k is None else six_direction_energy(k, obj, g) for k in every]
+                    if sel.startswith("six")
+                    else []
+                )
                 e = np.array([np.inf if k is None else float(k.energy) for k in every])
+                tied = np.nonzero(e <= e.min() + 1e-9)[0]
                 if sel == "six-tie":
-                    tied = np.nonzero(e <= e.min() + 1e-9)[0]
                     j = int(tied[np.argmin([six[t] for t in tied])])
+                elif sel == "opp-tie":
+                    opposed = [t for t in tied if keypoint_opposition(every[t])]
+                    j = int(opposed[0]) if opposed else int(tied[0])
                 else:
                     j = int(np.argmin(e + np.array(six)))
             m = select_draws(m, [j])
@@ -160,7 +182,7 @@ def main() -> int:
             name_v = fv if fit == "base" else f"{fv}-{fit}"
             name_v += f"-d{args.draws}" if args.draws > 1 else ""
             name_v += f"-{sel}" if sel != "energy" else ""
-            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy, "draw": j,
+            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy, "draw": j, "kp_opp": keypoint_opposition(kps[0]),
                     "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
             record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
             params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,
