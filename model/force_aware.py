@@ -104,9 +104,10 @@ times before the request fails (``draw_with_keypoints``)."""
 DRAWS_PER_GRASP = 8
 """Generator draws per returned grasp of ``force-aware`` and ``avg-force``: each grasp keeps the draw
 whose keypoints have the least stability energy (``draw_with_keypoints``). 8, as
-``methods.checked.CANDIDATES_PER_GRASP``, not tuned. On 160 training-object grasps it raised the
-stable share from 62.5 to 80.0 % and the 1 s share from 33.8 to 48.8 %
-(``benchmarks/results/draw_selection_trial``); 1 is the paper's single draw."""
+``methods.checked.CANDIDATES_PER_GRASP``, chosen before any other value was run. On 160
+training-object grasps it raised the stable share from 62.5 to 80.0 % and the 1 s share from 33.8
+to 48.8 %; 16 did no better (``benchmarks/results/draw_selection_trial``). 1 is the paper's
+single draw."""
 
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
@@ -217,8 +218,9 @@ def draw_with_keypoints(
     other grasps keep their first draw. Raises ``NoContactPredicted`` for a grasp still empty after
     the last round.
 
-    ``draws_per_grasp`` K > 1: ``n K`` draws (as above), and grasp ``i`` keeps the draw of least
-    keypoint stability energy among draws ``i K .. i K + K - 1`` (``least_energy_draw``); the rule
+    ``draws_per_grasp`` K > 1: ``n K`` draws, and grasp ``i`` keeps the draw of least keypoint
+    stability energy among draws ``i K .. i K + K - 1`` (``least_energy_of_draws``: draws without
+    keypoints are passed over, a grasp with none in any of its K is drawn again as above); the rule
     must give keypoints with an ``energy`` (the force rules)."""
     if draws_per_grasp < 1:
         raise ValueError(f"draws_per_grasp must be >= 1, got {draws_per_grasp}")
