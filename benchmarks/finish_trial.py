@@ -182,7 +182,8 @@ def main() -> int:
             name_v = fv if fit == "base" else f"{fv}-{fit}"
             name_v += f"-d{args.draws}" if args.draws > 1 else ""
             name_v += f"-{sel}" if sel != "energy" else ""
-            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy, "draw": j, "kp_opp": keypoint_opposition(kps[0]),
+            base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,
+                    "draw": j, "kp_opp": keypoint_opposition(kps[0]),
                     "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
             record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
             params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,

@@ -204,12 +204,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from forcegrasp.model.force_aware import (
         DRAWS_PER_GRASP,
         NoContactPredicted,
-        draw_with_keypoints,
         force_keypoints,
         keypoints_for_maps,
         least_energy_of_draws,
         optimise_on_maps,
         sample_maps,
+        select_draws,
     )
     from forcegrasp.model.generator.train import checkpoint_info, load_checkpoint
     from forcegrasp.model.hand import HandLayer
@@ -337,12 +337,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         t1 = time.perf_counter()
         try:
             if k > 1:  # the methods' choice among draws (force_aware.draw_with_keypoints)
-                maps, kps = least_energy_of_draws(
-                    pool, b, k, obj, force_keypoints(down),
-                    lambda m: draw_with_keypoints(
-                        model, bins, obj, m, down, args.seed + 1, force_keypoints(down)
-                    ),
-                )  # fmt: skip
+                rows, kps = least_energy_of_draws(pool, b, k, obj, force_keypoints(down))
+                if None in rows:  # no redraw here: a grasp empty in all its draws fails the timing
+                    i = rows.index(None)
+                    raise NoContactPredicted.for_grasp(i, pool.contact[i * k])
+                maps = select_draws(pool, [int(r) for r in rows if r is not None])
             else:
                 maps, kps = pool, keypoints(obj, pool)
             t2 = time.perf_counter()

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -155,15 +155,31 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
     return keypoints_by_rule(obj, maps, force_keypoints(gravity_mps2))
 
 
-def least_energy_draw(kps: Sequence[Any], tie_tol: float = 1e-9) -> int:
+def least_energy_draw(kps: Iterable[Any], tie_tol: float = 1e-9) -> int:
     """The index of the keypoint selection of least stability energy among ``kps`` (one per draw
     of the same grasp; None for a draw without keypoints, never chosen); ties (within
-    ``tie_tol``) go to the first. Raises ``ValueError`` when every entry is None."""
-    energies = [np.inf if k is None else float(k.energy) for k in kps]
-    if not np.isfinite(energies).any():
+    ``tie_tol``) go to the first. ``kps`` is read in order and no further than the first draw of
+    energy <= ``tie_tol``, since no later draw can beat it (energies are >= 0), so a lazy iterable
+    is judged no further than needed. Raises ``ValueError`` when every entry is None."""
+    best, best_e = None, np.inf
+    for i, kp in enumerate(kps):
+        if kp is None:
+            continue
+        if best is None or float(kp.energy) < best_e - tie_tol:
+            best, best_e = i, float(kp.energy)
+        if best_e <= tie_tol:
+            break
+    if best is None:
         raise ValueError("no draw has keypoints")
-    least = min(energies)
-    return next(i for i, e in enumerate(energies) if e <= least + tie_tol)
+    return best
+
+
+def draws_per_grasp_or_default(draws_per_grasp: int | None) -> int:
+    """``draws_per_grasp``, or ``DRAWS_PER_GRASP`` when None; ``ValueError`` below 1."""
+    k = DRAWS_PER_GRASP if draws_per_grasp is None else int(draws_per_grasp)
+    if k < 1:
+        raise ValueError(f"draws_per_grasp must be >= 1, got {k}")
+    return k
 
 
 def redraw_seed(seed: int, round_: int) -> int:
@@ -230,12 +246,19 @@ def draw_with_keypoints(
         return prepare(m) if prepare is not None else m
 
     if draws_per_grasp > 1:
-        return least_energy_of_draws(
-            draw(n * draws_per_grasp, seed), n, draws_per_grasp, obj, rule,
-            lambda m: draw_with_keypoints(
-                model, bins, obj, m, gravity_mps2, redraw_seed(seed, 1), rule, prepare, rounds
-            ),
-        )  # fmt: skip
+        pool = draw(n * draws_per_grasp, seed)
+        rows, kps = least_energy_of_draws(pool, n, draws_per_grasp, obj, rule)
+        maps = select_draws(pool, [0 if r is None else r for r in rows])
+        empty = [i for i, r in enumerate(rows) if r is None]
+        if empty:  # one fresh draw each, with the redraw rounds below
+            new, new_kps = draw_with_keypoints(
+                model, bins, obj, len(empty), gravity_mps2, redraw_seed(seed, 1), rule, prepare,
+                rounds,
+            )  # fmt: skip
+            maps = _with_rows(maps, empty, new)
+            for i, kp in zip(empty, new_kps, strict=True):
+                kps[i] = kp
+        return maps, kps
 
     maps = draw(n, seed)
     kps = [rule(obj, maps, i) for i in range(n)]
@@ -254,41 +277,31 @@ def draw_with_keypoints(
 
 
 def least_energy_of_draws(
-    pool: SampledMaps,
-    n: int,
-    k: int,
-    obj: GraspObject,
-    rule: KeypointRule,
-    redraw: Callable[[int], tuple[SampledMaps, list[Any]]],
-    tie_tol: float = 1e-9,
-) -> tuple[SampledMaps, list[Any]]:
-    """For each grasp ``i`` of ``n``, the least-energy keypoint selection among draws ``i k .. i k +
-    k - 1`` of ``pool``, ties to the first (``least_energy_draw``'s choice, but for chains of
-    near-ties within ``tie_tol``). The draws are judged in order and a grasp stops at its first
-    draw of energy <= ``tie_tol``, since no later draw can beat it (energies are >= 0). Grasps whose ``k`` draws all give no keypoint are drawn again through
-    ``redraw(count)`` (one draw each, with ``draw_with_keypoints``'s redraw rounds)."""
+    pool: SampledMaps, n: int, k: int, obj: GraspObject, rule: KeypointRule
+) -> tuple[list[int | None], list[Any]]:
+    """For each grasp ``i`` of ``n``, the draw among ``i k .. i k + k - 1`` of ``pool`` whose
+    keypoints by ``rule`` have the least energy (``least_energy_draw``, which stops at the first
+    draw that holds), and those keypoints. Both are None for a grasp with no keypoint in any of its
+    ``k`` draws. Returns ``(rows, keypoints)``, ``n`` each; rows index ``pool``."""
     rows: list[int | None] = []
     kps: list[Any] = []
     for i in range(n):
-        best, best_e = None, np.inf
-        for d in range(i * k, (i + 1) * k):
-            kp = rule(obj, pool, d)
-            if kp is None:
-                continue
-            if best is None or float(kp.energy) < best_e - tie_tol:
-                best, best_e = (d, kp), float(kp.energy)
-            if best_e <= tie_tol:
-                break
-        rows.append(None if best is None else best[0])
-        kps.append(None if best is None else best[1])
-    empty = [i for i, r in enumerate(rows) if r is None]
-    maps = select_draws(pool, [r if r is not None else 0 for r in rows])
-    if empty:
-        new, new_kps = redraw(len(empty))
-        maps = _with_rows(maps, empty, new)
-        for j, i in enumerate(empty):
-            kps[i] = new_kps[j]
-    return maps, kps
+        judged: list[Any] = []
+
+        def block(i: int = i, judged: list[Any] = judged) -> Iterator[Any]:
+            for d in range(i * k, (i + 1) * k):
+                judged.append(rule(obj, pool, d))
+                yield judged[-1]
+
+        try:
+            j = least_energy_draw(block())
+        except ValueError:  # no keypoint in any draw of this grasp
+            rows.append(None)
+            kps.append(None)
+            continue
+        rows.append(i * k + j)
+        kps.append(judged[j])
+    return rows, kps
 
 
 def force_aware_grasps(

@@ -2,7 +2,8 @@
 
 L = w (w_rec L_rec + w_KL L_KL + w_stab L_stability), with
 L_rec = L_c (L1, weighted 1 + 5c) + 0.5 L_part (NLL) + L_force, L_stability the interval-bound loss on
-F_hat * C_hat (log form, weight 2; or on F_hat at the labelled contacts, ``stability_forces``), and the sample weight w = min(1, 5 cm / displacement).
+F_hat * C_hat (log form, weight 2; or on F_hat at the labelled contacts, ``stability_forces``), and
+the sample weight w = min(1, 5 cm / displacement).
 
 L_force: the paper calls it an L1 loss on the force representation, which is the one-hot bin vector
 v_F. We take it as L1 between the predicted bin distribution softmax(logits) and the one-hot target,

@@ -22,11 +22,9 @@ class ForceAwareMethod:
     name = "force-aware"
 
     def __init__(self, draws_per_grasp: int | None = None) -> None:
-        from forcegrasp.model.force_aware import DRAWS_PER_GRASP
+        from forcegrasp.model.force_aware import draws_per_grasp_or_default
 
-        self.draws_per_grasp = DRAWS_PER_GRASP if draws_per_grasp is None else draws_per_grasp
-        if self.draws_per_grasp < 1:
-            raise ValueError("draws_per_grasp must be >= 1")
+        self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path
