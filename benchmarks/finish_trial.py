@@ -13,7 +13,9 @@ so every comparison is paired on the same optimised hand.
 Closing settings (``--close NAME ...``, from ``CLOSINGS``; default ``c3``; none with a bare
 ``--close``): ``c3`` the synthesizer's stage as it is (four fingers, 3 mm target depth); ``c2`` a
 2 mm target. Optimiser fits (``--fit NAME ...``, from ``FITS``; default ``base``, the paper's):
-other keypoint weights and keypoint target offsets.
+other keypoint weights and keypoint target offsets; ``flip`` adds the two half-turned stage-1
+starts (``OptimConfig.stage1_flips``), ``s2pene`` the SDF penetration term to stage 2
+(``OptimConfig.stage2_w_pene``).
 
 ``--draws K``: K generator draws per object rotation instead of one; each force variant chooses
 its keypoints on every draw and keeps the draw of least keypoint stability energy
@@ -50,6 +52,9 @@ FITS: dict[str, tuple[float, dict]] = {
     "off3-kp1": (0.003, {"w_kp": 1.0}),
     "off2-kp1": (0.002, {"w_kp": 1.0}),
     "off1-kp1": (0.001, {"w_kp": 1.0}),
+    "flip": (0.005, {"stage1_flips": True}),
+    "s2pene": (0.005, {"stage2_w_pene": 0.5}),
+    "flip-s2pene": (0.005, {"stage1_flips": True, "stage2_w_pene": 0.5}),
 }
 
 

@@ -46,6 +46,11 @@ class OptimConfig:
         init_jitter_rad, init_jitter_m: batch elements after the first that share the same keypoints
             start from the stage-1 pose perturbed by a seeded random rotation / translation of this size
             (the first element always starts exactly at the closed-form solution).
+        stage1_flips: also start stage 2 from the two half-turns of the stage-1 fit about the
+            keypoint targets' in-plane axes (``registration.flipped_registrations``) and go on to
+            stage 3 with whichever of the three ends stage 2 with the least ``w_kp`` L_kp + ``w_pene``
+            L_pene (SDF half); ours, not the paper's.
+        stage2_w_pene: weight of the SDF half of L_pene in stage 2 (0: the paper's keypoints only).
     """
 
     stage2_steps: int = 200
@@ -74,6 +79,8 @@ class OptimConfig:
     nn_every: int = 10
     init_jitter_rad: float = 0.1
     init_jitter_m: float = 0.005
+    stage1_flips: bool = False
+    stage2_w_pene: float = 0.0
 
     def with_(self, **kw: object) -> OptimConfig:
         """A copy with some fields replaced."""

@@ -28,6 +28,7 @@ from forcegrasp.model.optimize import losses as L
 from forcegrasp.model.optimize.config import OptimConfig
 from forcegrasp.model.optimize.registration import (
     axis_angle_to_matrix,
+    flipped_registrations,
     matrix_to_axis_angle,
     rigid_to_hand_params,
     weighted_kabsch,
@@ -353,6 +354,110 @@ def weighted_total(terms: dict[str, torch.Tensor], cfg: OptimConfig) -> torch.Te
     )
 
 
+def repeat_targets(t: Targets, times: int) -> Targets:
+    """Each batch row of ``t`` repeated ``times`` times in a row (rows b * times + c)."""
+    if times == 1:
+        return t
+    return Targets(**{f: getattr(t, f).repeat_interleave(times, dim=0) for f in t.__dataclass_fields__})
+
+
+def flipped_starts(
+    layer: Any, t: Targets, go: torch.Tensor, tr: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Three stage-1 starts per grasp: ``(go, tr)`` and its two half-turns (:func:`flipped_registrations`).
+
+    Args:
+        go, tr: (B, 3) the MANO global parameters of stage 1 (radians, metres).
+
+    Returns:
+        global_orient (3 B, 3), transl (3 B, 3), rows ``3 b + c`` (c = 0 the given start).
+    """
+    root = _root_joint(layer).to(tr.dtype)
+    rot = axis_angle_to_matrix(go)
+    rigid_t = tr + root - (rot @ root.unsqueeze(-1)).squeeze(-1)  # x -> R x + t of the MANO motion
+    centres = torch.as_tensor(layer.part_centres, dtype=torch.float32)
+    src = centres[t.kp_parts]
+    w = t.kp_forces.clamp(min=0.0) * t.kp_mask
+    w = torch.where(w.sum(-1, keepdim=True) <= 1e-9, t.kp_mask, w)
+    rots, ts = flipped_registrations(rot, rigid_t, src, t.kp_targets, w)  # (B, 3, 3, 3), (B, 3, 3)
+    go_c, tr_c = rigid_to_hand_params(rots.reshape(-1, 3, 3), ts.reshape(-1, 3), root)
+    return go_c, tr_c
+
+
+def run_stage2(
+    obj: GraspObject,
+    layer: Any,
+    t: Targets,
+    go0: torch.Tensor,
+    tr0: torch.Tensor,
+    pose0: torch.Tensor,
+    cfg: OptimConfig,
+    limits: tuple[torch.Tensor, torch.Tensor],
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[float]]:
+    """Stage 2: Adam on global pose and finger pose to the keypoints, from (B, 3), (B, 3), (B, 45).
+
+    With ``cfg.stage2_w_pene`` > 0 the hand's penetration of the object (the SDF half of L_pene) is
+    added to the keypoint term. Returns the final global_orient, transl, hand_pose and the mean loss
+    per step.
+    """
+    lo, hi = limits
+    go = go0.clone().requires_grad_(True)
+    tr = tr0.clone().requires_grad_(True)
+    pose = pose0.clone().requires_grad_(True)
+    betas = torch.zeros(go.shape[0], 10)
+    opt = torch.optim.Adam(
+        [
+            {"params": [go, pose], "lr": cfg.stage2_lr},
+            {"params": [tr], "lr": cfg.stage2_lr * cfg.stage2_transl_lr_scale},
+        ]
+    )
+    stop = _EarlyStop(cfg)
+    history: list[float] = []
+    for _ in range(cfg.stage2_steps):
+        opt.zero_grad(set_to_none=True)
+        out = layer(global_orient=go, hand_pose=pose_argument(layer, pose), betas=betas, transl=tr)
+        kp = L.keypoint_loss(
+            L.part_centres_from_joints(out.joints), t.kp_parts, t.kp_targets, t.kp_mask
+        )
+        loss = cfg.kp_scale_per_m2 * kp
+        if cfg.stage2_w_pene > 0:
+            pene = L.sdf_penetration(obj.sdf(out.vertices), cfg.pene_sdf_margin_m)
+            loss = loss + cfg.stage2_w_pene * cfg.pene_scale_per_m * pene
+        loss.sum().backward()
+        opt.step()
+        with torch.no_grad():
+            pose.copy_(torch.minimum(torch.maximum(pose, lo), hi))
+        history.append(float(loss.detach().mean()))
+        if stop.push(history[-1]):
+            break
+    return go.detach(), tr.detach(), pose.detach(), history
+
+
+def best_start(
+    obj: GraspObject,
+    layer: Any,
+    t: Targets,
+    go: torch.Tensor,
+    tr: torch.Tensor,
+    pose: torch.Tensor,
+    cfg: OptimConfig,
+    starts: int,
+) -> torch.Tensor:
+    """(B,) the start of each grasp whose stage-2 hand has the least keypoint + penetration loss.
+
+    The two terms are stage 3's, with its weights: ``w_kp`` L_kp and ``w_pene`` times the SDF half of
+    L_pene, over rows ``starts * b + c`` of the (starts B,) inputs.
+    """
+    with torch.no_grad():
+        out = layer(global_orient=go, hand_pose=pose_argument(layer, pose), transl=tr)
+        kp = L.keypoint_loss(
+            L.part_centres_from_joints(out.joints), t.kp_parts, t.kp_targets, t.kp_mask
+        )
+        pene = L.sdf_penetration(obj.sdf(out.vertices), cfg.pene_sdf_margin_m)
+        score = cfg.w_kp * cfg.kp_scale_per_m2 * kp + cfg.w_pene * cfg.pene_scale_per_m * pene
+    return score.reshape(-1, starts).argmin(dim=1)
+
+
 def optimize_grasp(
     obj: GraspObject,
     maps: Any | Sequence[Any],
@@ -393,44 +498,29 @@ def optimize_grasp(
     obj_points = torch.as_tensor(obj.points, dtype=torch.float32)
     lo, hi = _limits(layer)
 
-    # Stage 1: closed form.
+    # Stage 1: closed form (and, with ``stage1_flips``, its two half-turns as further starts).
     go0, tr0 = stage1_registration(layer, t)
     go0, tr0 = _jitter(go0, tr0, t, cfg, gen)
-    go = go0.clone().requires_grad_(True)
-    tr = tr0.clone().requires_grad_(True)
+    starts = 3 if cfg.stage1_flips else 1
+    t2 = repeat_targets(t, starts)
+    go_s, tr_s = flipped_starts(layer, t, go0, tr0) if starts > 1 else (go0, tr0)
     mean = torch.as_tensor(layer.mean_pose, dtype=torch.float32)
-    pose = mean.expand(bsz, -1).clone().clamp(lo, hi).requires_grad_(True)
-    betas = torch.zeros(bsz, 10, requires_grad=True)
+    pose_s = mean.expand(bsz * starts, -1).clone().clamp(lo, hi)
     history: dict[str, list[float]] = {"stage2": [], "stage3": []}
     steps: dict[str, int] = {"stage1": 1}
 
     # Stage 2: global pose + finger pose to the keypoints.
-    opt = torch.optim.Adam(
-        [
-            {"params": [go, pose], "lr": cfg.stage2_lr},
-            {"params": [tr], "lr": cfg.stage2_lr * cfg.stage2_transl_lr_scale},
-        ]
-    )
-    stop = _EarlyStop(cfg)
-    n2 = 0
-    for _ in range(cfg.stage2_steps):
-        opt.zero_grad(set_to_none=True)
-        out = layer(
-            global_orient=go, hand_pose=pose_argument(layer, pose), betas=betas.detach(), transl=tr
-        )
-        kp = L.keypoint_loss(
-            L.part_centres_from_joints(out.joints), t.kp_parts, t.kp_targets, t.kp_mask
-        )
-        loss = cfg.kp_scale_per_m2 * kp
-        loss.sum().backward()
-        opt.step()
-        with torch.no_grad():
-            pose.copy_(torch.minimum(torch.maximum(pose, lo), hi))
-        n2 += 1
-        history["stage2"].append(float(loss.detach().mean()))
-        if stop.push(history["stage2"][-1]):
-            break
-    steps["stage2"] = n2
+    go, tr, pose, history["stage2"] = run_stage2(obj, layer, t2, go_s, tr_s, pose_s, cfg, (lo, hi))
+    steps["stage2"] = len(history["stage2"])
+    if starts > 1:
+        best = best_start(obj, layer, t2, go, tr, pose, cfg, starts)  # (B,) in [0, starts)
+        rows = torch.arange(bsz) * starts + best
+        go0, tr0 = go_s[rows], tr_s[rows]
+        go, tr, pose = go[rows], tr[rows], pose[rows]
+    go = go.detach().clone().requires_grad_(True)
+    tr = tr.detach().clone().requires_grad_(True)
+    pose = pose.detach().clone().requires_grad_(True)
+    betas = torch.zeros(bsz, 10, requires_grad=True)
 
     # Stage 3: the full loss on shape and pose.
     params = [go, tr, pose] + ([betas] if cfg.optimise_betas else [])

@@ -127,3 +127,41 @@ def rigid_to_hand_params(
     j0 = root_joint.to(t.dtype).expand_as(t)
     transl = t + (rot @ j0.unsqueeze(-1)).squeeze(-1) - j0
     return matrix_to_axis_angle(rot), transl
+
+
+def flipped_registrations(
+    rot: torch.Tensor, t: torch.Tensor, src: torch.Tensor, dst: torch.Tensor, weights: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The registration ``(rot, t)`` and its two half-turns about the targets' in-plane axes.
+
+    A proper rotation cannot mirror a hand, so when the targets' triangle is met with the wrong
+    handedness the best fit leaves the hand's body on the object's side of the targets. Turning the
+    fitted hand by pi about a line through the targets' weighted centroid, along either of the two
+    principal directions of greatest spread of the targets, puts the body on the other side; the
+    translation then maps the weighted source centroid back onto the target centroid.
+
+    Args:
+        rot: (B, 3, 3), t: (B, 3) metres: the fit of :func:`weighted_kabsch` (``dst ~ R src + t``).
+        src, dst: (B, K, 3) metres; weights: (B, K) non-negative, each row with a positive sum.
+
+    Returns:
+        rots (B, 3, 3, 3) and ts (B, 3, 3) metres: index 0 of dim 1 is the given fit, 1 and 2 the
+        half-turns about the first and second principal axis.
+    """
+    w = weights.to(dst.dtype)
+    wn = (w / w.sum(dim=1, keepdim=True)).unsqueeze(-1)  # (B, K, 1)
+    mu_d = (wn * dst).sum(dim=1)  # (B, 3)
+    mu_s = (wn * src).sum(dim=1)
+    centred = (dst - mu_d[:, None]) * wn.sqrt()
+    # Principal directions of the targets (rows of vh, by decreasing spread); with fewer than three
+    # distinct targets the SVD still returns an orthonormal frame.
+    _, _, vh = torch.linalg.svd(centred.double(), full_matrices=True)
+    rots = [rot]
+    ts = [t]
+    for k in (0, 1):
+        a = vh[:, k].to(rot.dtype)  # (B, 3) unit axis
+        half_turn = 2.0 * a[:, :, None] * a[:, None, :] - torch.eye(3, dtype=rot.dtype)
+        r = half_turn @ rot
+        rots.append(r)
+        ts.append(mu_d - (r @ mu_s.unsqueeze(-1)).squeeze(-1))
+    return torch.stack(rots, dim=1), torch.stack(ts, dim=1)
