@@ -358,7 +358,9 @@ def repeat_targets(t: Targets, times: int) -> Targets:
     """Each batch row of ``t`` repeated ``times`` times in a row (rows b * times + c)."""
     if times == 1:
         return t
-    return Targets(**{f: getattr(t, f).repeat_interleave(times, dim=0) for f in t.__dataclass_fields__})
+    return Targets(
+        **{f: getattr(t, f).repeat_interleave(times, dim=0) for f in t.__dataclass_fields__}
+    )
 
 
 def flipped_starts(
