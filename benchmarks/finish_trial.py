@@ -23,7 +23,7 @@ its keypoints on every draw and keeps the draw of least keypoint stability energ
 
 Run: ``python benchmarks/finish_trial.py --set full --rotations 3 --out t.jsonl`` (``--shard 0/2``
 runs every second object rotation, for two processes); ``--summarize FILE...`` prints the paired
-comparison (``keypoint_force_trial.paired_summary``, base ``pred``).
+comparison (``keypoint_force_trial.paired_summary``, against ``--base``, default ``pred mean``).
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ import numpy as np
 CLOSINGS = {"c3": {}, "c2": {"target_depth_m": 0.002}}
 
 # Fits: (keypoint target offset along the outward normal, metres; OptimConfig fields). ``base`` is the
-# paper's optimiser (r = 5 mm, w_kp 0.2), the shipped one; smaller offsets pull the keypoint parts' centres
+# paper's optimiser (r = 5 mm, w_kp 0.2), shipped until 2026-12-25; ``s2pene`` is the one shipped since
+# (``optimize.config.generator_optim_config``); smaller offsets pull the keypoint parts' centres
 # closer to the surface, a squeeze at the keypoints only (the parts that carry the forces).
 FITS: dict[str, tuple[float, dict]] = {
     "base": (0.005, {}),
@@ -119,13 +120,16 @@ def main() -> int:
     )
     ap.add_argument("--out", default=None, help="JSON lines of every grasp")
     ap.add_argument("--summarize", nargs="+", default=None, help="JSON-lines files to compare")
+    ap.add_argument(
+        "--base", nargs="+", default=["pred", "mean"], help="variants --summarize compares against"
+    )
     args = ap.parse_args()
     sys.path.insert(0, "benchmarks")
     if args.summarize:
         from keypoint_force_trial import paired_summary
 
         rows_in = [json.loads(x) for f in args.summarize for x in open(f) if x.strip()]
-        print(paired_summary(rows_in))
+        print(paired_summary(rows_in, tuple(args.base)))
         return 0
 
     import torch

@@ -99,10 +99,10 @@ def object_draws(
             yield name, i, obj, draw_seed, maps, mean_n, g
 
 
-def paired_summary(rows: list[dict]) -> str:
+def paired_summary(rows: list[dict], bases: tuple[str, ...] = ("pred", "mean")) -> str:
     """Means per variant over the grasps that every variant has (also with grasps deeper than
-    ``DEPTH_LIMIT_MM`` counted as not stable), and each variant's paired difference from ``pred``
-    and ``mean`` (percentage points, with the standard error)."""
+    ``DEPTH_LIMIT_MM`` counted as not stable), and each variant's paired difference from each of
+    ``bases`` (percentage points, with the standard error)."""
     by: dict[str, dict[tuple, dict]] = {}
     for r in rows:
         by.setdefault(r["variant"], {})[(r.get("seed"), r["object"], r["rot"])] = r
@@ -124,7 +124,7 @@ def paired_summary(rows: list[dict]) -> str:
             f"within {DEPTH_LIMIT_MM:g}mm: stable {100 * m('stable', sh):.1f} "
             f"1s {100 * m('stable_1s', sh):.1f} deeper {sum(r['depth'] > DEPTH_LIMIT_MM for r in s)}"
         )
-    for base in ("pred", "mean"):
+    for base in bases:
         for v in sorted(by):
             if v == base or base not in by:
                 continue

@@ -335,11 +335,15 @@ def optimise_on_maps(
     layer: Any = None,
     optim_config: Any = None,
 ) -> Any:
-    """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp);
-    maps without force (``maps.force`` None) go in with zero force (the optimiser's losses do not
-    read the force map; the keypoints carry what forces there are)."""
+    """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp), with
+    ``optimize.config.generator_optim_config()`` unless ``optim_config`` is given. Maps without
+    force (``maps.force`` None) go in with zero force (the optimiser's losses do not read the force
+    map; the keypoints carry what forces there are)."""
     from forcegrasp.model.optimize import optimize_grasp
+    from forcegrasp.model.optimize.config import generator_optim_config
 
+    if optim_config is None:
+        optim_config = generator_optim_config()
     b = maps.contact.shape[0]
     force = maps.force if maps.force is not None else np.zeros_like(maps.contact)
     per_grasp = [(maps.contact[i], maps.part[i], force[i]) for i in range(b)]

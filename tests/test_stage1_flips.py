@@ -130,3 +130,24 @@ def test_flips_off_is_the_paper_optimiser_and_on_is_deterministic(layer, cube):
     assert torch.equal(a.transl, b.transl) and torch.equal(a.hand_pose, b.hand_pose)
     assert a.transl.shape == (2, 3) and a.init["transl"].shape == (2, 3)
     assert np.isfinite(a.losses["total"]).all()
+
+
+def test_stage2_penetration_term_keeps_the_hand_out_of_the_object(layer, cube):
+    """Keypoint-only stage 2 from the half-turned starts drives the hand through the cube; with the
+    SDF half of L_pene in stage 2 the same starts end far less deep."""
+    t, _, _ = _targets_on_top_face(layer, cube)
+    go0, tr0 = stage1_registration(layer, t)
+    go_s, tr_s = flipped_starts(layer, t, go0, tr0)
+    t3 = repeat_targets(t, 3)
+    lo = torch.as_tensor(layer.pose_lower, dtype=torch.float32)
+    hi = torch.as_tensor(layer.pose_upper, dtype=torch.float32)
+    pose = torch.as_tensor(layer.mean_pose, dtype=torch.float32).expand(3, -1).clamp(lo, hi)
+    pene = []
+    for w in (0.0, 0.5):
+        cfg = OptimConfig(stage2_steps=60, stage2_w_pene=w)
+        go, tr, p, _ = run_stage2(cube, layer, t3, go_s, tr_s, pose, cfg, (lo, hi))
+        with torch.no_grad():
+            out = layer(global_orient=go, hand_pose=pose_argument(layer, p), transl=tr)
+            pene.append(torch.relu(-cube.sdf(out.vertices)).sum(-1))
+    assert float(pene[0].max()) > 1.0  # metres summed over vertices: deep without the term
+    assert bool((pene[1] < 0.5 * pene[0]).all())

@@ -87,6 +87,22 @@ class OptimConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
 
 
+GENERATOR_STAGE2_W_PENE = 0.5
+
+
+def generator_optim_config() -> OptimConfig:
+    """The optimiser of the generator methods (``force-aware``, ``avg-force``, ``no-force`` and their
+    ``-checked`` / ``-held`` variants): the paper's, with the SDF half of L_pene also in stage 2, at
+    stage 3's weight ``w_pene`` (``stage2_w_pene``).
+
+    The paper's stage 2 fits the keypoints alone and so may pass the hand through the object, which
+    stage 3 does not undo. On 240 grasps of training objects (``benchmarks/results/
+    stage2_pene_trial``; the shipped generator, 8 draws per grasp) the term raised the stable rate
+    from 77.9 to 87.5 % and the 1 s rate from 48.3 to 58.3 %.
+    """
+    return OptimConfig(stage2_w_pene=GENERATOR_STAGE2_W_PENE)
+
+
 @dataclass(frozen=True)
 class SynthConfig:
     """Configuration of the physics-only synthesizer :func:`forcegrasp.model.optimize.synthesize`.
