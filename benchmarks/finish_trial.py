@@ -56,6 +56,8 @@ FITS: dict[str, tuple[float, dict]] = {
     "flip": (0.005, {"stage1_flips": True}),
     "s2pene": (0.005, {"stage2_w_pene": 0.5}),
     "flip-s2pene": (0.005, {"stage1_flips": True, "stage2_w_pene": 0.5}),
+    "s2pene2": (0.005, {"stage2_w_pene": 2.0}),
+    "s2pene-kp1": (0.005, {"stage2_w_pene": 0.5, "w_kp": 1.0}),
 }
 
 

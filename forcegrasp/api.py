@@ -31,6 +31,9 @@ MeshFormat = Literal["obj", "stl", "ply", "off", "glb", "gltf"]
 MESH_FORMATS: tuple[str, ...] = ("obj", "stl", "ply", "off", "glb", "gltf")
 Units = Literal["auto", "m", "mm"]
 MAX_GRASPS_PER_REQUEST = 64
+# The method a request gets when it names none (the same as ``model.methods.registry.DEFAULT_METHOD``,
+# which the model side uses; a test keeps the two equal).
+DEFAULT_METHOD = "force-aware"
 MAX_HANDS_PER_REQUEST = 64
 
 
@@ -123,7 +126,7 @@ class GenerateParams(_ObjectParams):
 
     n: int = Field(8, ge=1, le=MAX_GRASPS_PER_REQUEST, description="number of grasps")
     seed: int = Field(0, ge=0, le=2**31 - 1)
-    method: str = Field("physics", max_length=64, description="registered generation method")
+    method: str = Field(DEFAULT_METHOD, max_length=64, description="registered generation method")
     return_maps: bool = Field(False, description="include per-point contact/part/force maps")
     score: bool = Field(False, description="run the stability scores on each grasp")
     return_mesh: bool = Field(

@@ -38,6 +38,7 @@ from forcegrasp.model.methods.base import (
     set_hand_layer,
 )
 from forcegrasp.model.methods.registry import (
+    DEFAULT_METHOD,
     UnknownMethod,
     get_method,
     load_methods,
@@ -239,7 +240,7 @@ def generate(
     n: int,
     gravity: Sequence[float] | None = None,
     seed: int = 0,
-    method: str = "physics",
+    method: str = DEFAULT_METHOD,
     return_maps: bool = False,
     score: bool = False,
     progress: Progress | None = None,

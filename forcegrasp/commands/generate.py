@@ -16,6 +16,7 @@ import json
 import sys
 from pathlib import Path
 
+from forcegrasp.api import DEFAULT_METHOD
 from forcegrasp.commands.arguments import (
     add_gravity_argument,
     add_mano_argument,
@@ -37,7 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, default=8, help="number of grasps (1..64, default 8)")
     add_gravity_argument(parser)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--method", default="physics", help="generation method (default physics)")
+    parser.add_argument(
+        "--method", default=DEFAULT_METHOD, help=f"generation method (default {DEFAULT_METHOD})"
+    )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto")
     parser.add_argument("--score", action="store_true", help="run the stability scores")
     parser.add_argument(

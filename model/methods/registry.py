@@ -150,6 +150,12 @@ def register_ablations() -> None:
         register_method("no-force-held", checked(NoForceMethod, six_directions=False))
 
 
+# The method a request gets when it names none. ``force-aware`` since 2026-12-25: its HO3D row is at
+# least the ``physics`` row on stable at 1 s and on distinction (issue 11's rule; the README's
+# results). ``forcegrasp.api.DEFAULT_METHOD`` is the same name for the wire models and the SDK.
+DEFAULT_METHOD = "force-aware"
+
+
 def _register_builtins() -> None:
     register_method("physics", PhysicsMethod)
     register_method("physics-checked", PhysicsCheckedMethod)
