@@ -451,3 +451,6 @@ class Readiness(BaseModel):
     queue: str
     checks: dict[str, bool]
     hand: str | None = Field(None, description="the served hand model (GET /v1/hand)")
+    default_method: str = Field(
+        DEFAULT_METHOD, description="the method a POST /v1/grasps gets when it names none"
+    )

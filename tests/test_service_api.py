@@ -54,13 +54,14 @@ def labels_params(**kw: object) -> str:
 def test_health_and_ready(http: httpx.Client) -> None:
     r = http.get("/v1/health")
     assert r.status_code == 200 and r.json()["status"] == "ok"
-    # This server runs the default methods (FORCEGRASP_METHODS=all): the physics synthesizer and
-    # the reference grasps all load, so it is ready.
+    # This server runs the default methods (FORCEGRASP_METHODS=all): the generator methods, the
+    # physics synthesizer and the reference grasps all load, so it is ready.
     r = http.get("/v1/ready")
     assert r.status_code == 200, r.text
     body = r.json()
     assert body["ready"] is True and body["checks"]["queue"] is True
     assert {"physics", "palm-under", "heuristic-wrap"} <= set(body["methods"])
+    assert body["default_method"] == "force-aware" and "force-aware" in body["methods"]
     assert all(v == "loaded" for v in body["methods"].values()), body["methods"]
     assert body["checks"]["scores"] is True and body["checks"]["labels"] is True
 

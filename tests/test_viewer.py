@@ -24,7 +24,7 @@ from forcegrasp.cli import main
 pytest.importorskip("matplotlib")
 
 KEY = "viewer-test-key"
-ENV = {"FORCEGRASP_METHODS": "heuristic-wrap", "FORCEGRASP_API_KEYS": KEY}
+ENV = {"FORCEGRASP_METHODS": "heuristic-wrap,force-aware", "FORCEGRASP_API_KEYS": KEY}
 AUTH = {"X-API-Key": KEY}
 
 
@@ -158,7 +158,10 @@ def test_viewer_upload_draws_the_answer(tmp_path: Path, server: Server, page: Pa
         " k.dispatchEvent(new Event('change'))"
     )
     page.wait_for("[...document.querySelectorAll('#fg-method option')].map(o => o.value)"
-                  ".join() === 'heuristic-wrap'")  # fmt: skip
+                  ".sort().join() === 'force-aware,heuristic-wrap'")  # fmt: skip
+    # The service's default method is preselected; this test then asks for the fast one.
+    assert page.eval("document.getElementById('fg-method').value") == "force-aware"
+    page.eval("document.getElementById('fg-method').value = 'heuristic-wrap'")
     page.eval("document.getElementById('fg-n').value = '1'")
     page.set_file("#fg-file", mesh)
     page.eval("document.getElementById('fg-go').click()")

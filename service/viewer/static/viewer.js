@@ -650,7 +650,7 @@ async function fillMethods() {
       o.value = m;
       o.textContent = methods[m] === "loaded" ? m : `${m} (${methods[m]})`;
       o.disabled = methods[m] !== "loaded";
-      if (m === "physics") o.selected = true;
+      if (m === body.default_method) o.selected = true;
       sel.appendChild(o);
     }
   } catch (e) { /* keep the defaults */ }
