@@ -31,6 +31,7 @@ async def ready(request: Request) -> Any:
         methods=dict(state.methods),
         queue=state.settings.backend,
         hand=state.hand,
+        default_method=api.DEFAULT_METHOD,
         checks={
             "queue": queue_ok,
             "models_loaded": loaded,
