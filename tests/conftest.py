@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from test_service_harness import RedisServer
@@ -45,3 +46,24 @@ def tiny_force_aware(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setattr(registry, "_INSTANCES", dict(registry._INSTANCES))
     registry.register_force_aware()
     return path
+
+
+@pytest.fixture(scope="session")
+def layer() -> Any:
+    """The embedded open hand, on one torch thread (as the service runs)."""
+    import torch
+
+    from forcegrasp.model.hand import HandLayer
+
+    torch.set_num_threads(1)
+    return HandLayer.default()
+
+
+@pytest.fixture(scope="session")
+def cube() -> Any:
+    """A 6 cm cube, loaded as a grasp object."""
+    import trimesh
+
+    from forcegrasp.model.objects import load_object
+
+    return load_object(trimesh.creation.box(extents=(0.06, 0.06, 0.06)))

@@ -10,7 +10,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-import trimesh
 
 from forcegrasp.model.optimize import OptimConfig, optimize_grasp
 from forcegrasp.model.optimize import losses as L
@@ -19,21 +18,6 @@ from forcegrasp.model.optimize.registration import axis_angle_to_matrix
 
 DATA = Path(__file__).parent / "data" / "optimize_known_grasp.json"
 SMALL = OptimConfig(stage2_steps=40, stage3_steps=25)
-
-
-@pytest.fixture(scope="module")
-def layer():
-    torch.set_num_threads(1)
-    from forcegrasp.model.hand import HandLayer
-
-    return HandLayer.default()
-
-
-@pytest.fixture(scope="module")
-def cube():
-    from forcegrasp.model.objects import load_object
-
-    return load_object(trimesh.creation.box(extents=(0.06, 0.06, 0.06)))
 
 
 @pytest.fixture(scope="module")

@@ -18,14 +18,6 @@ from forcegrasp.model.optimize.optimizer import pose_argument
 from forcegrasp.model.optimize.preshapes import hand_frame
 
 
-@pytest.fixture(scope="module")
-def layer():
-    torch.set_num_threads(1)
-    from forcegrasp.model.hand import HandLayer
-
-    return HandLayer.default()
-
-
 def _frame(a: np.ndarray) -> np.ndarray:
     """A rotation whose first column is the unit vector ``a``."""
     a = a / np.linalg.norm(a)

@@ -17,14 +17,6 @@ FAST = SynthConfig(steps=30, candidates_per_grasp=2, batch_size=4)
 
 
 @pytest.fixture(scope="module")
-def layer():
-    torch.set_num_threads(1)
-    from forcegrasp.model.hand import HandLayer
-
-    return HandLayer.default()
-
-
-@pytest.fixture(scope="module")
 def sphere():
     from forcegrasp.model.objects import load_object
 

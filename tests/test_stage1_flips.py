@@ -6,9 +6,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
 import torch
-import trimesh
 
 from forcegrasp.model.optimize import OptimConfig, optimize_grasp
 from forcegrasp.model.optimize.optimizer import (
@@ -27,21 +25,6 @@ from forcegrasp.model.optimize.registration import (
 )
 
 SMALL = OptimConfig(stage2_steps=30, stage3_steps=10)
-
-
-@pytest.fixture(scope="module")
-def layer():
-    torch.set_num_threads(1)
-    from forcegrasp.model.hand import HandLayer
-
-    return HandLayer.default()
-
-
-@pytest.fixture(scope="module")
-def cube():
-    from forcegrasp.model.objects import load_object
-
-    return load_object(trimesh.creation.box(extents=(0.06, 0.06, 0.06)))
 
 
 def test_half_turns_put_an_off_plane_point_on_the_other_side_of_the_targets():
