@@ -56,6 +56,9 @@ def test_contacts_from_maps_keeps_contacts_and_loaded_points() -> None:
     p, f = sc.contacts_from_maps(pts, [0.9, 0.1, 0.2, 0.6], [0.0, 0.0, 1.5, 2.0])
     assert p.tolist() == [pts[0].tolist(), pts[2].tolist(), pts[3].tolist()]
     assert f.tolist() == [0.0, 1.5, 2.0]
+    # A generator's map: a trace of force everywhere is not a contact.
+    p, f = sc.contacts_from_maps(pts, [0.9, 0.1, 0.2, 0.6], [0.08, 2e-6, 1e-5, 0.05])
+    assert p.tolist() == [pts[0].tolist(), pts[3].tolist()]
     with pytest.raises(ValueError, match="lengths differ"):
         sc.contacts_from_maps(pts, [1.0], [1.0])
 
@@ -161,3 +164,17 @@ def test_scenes_of_a_millimetre_mesh_line_up_in_metres(tmp_path) -> None:
     centre = s.hand_vertices.mean(0)
     assert np.all(centre > lo - 0.05) and np.all(centre < hi + 0.05)  # the hand is at the box
     assert len(s.contact_points) > 5
+
+
+def test_viewer_draws_the_contacts_that_the_renderer_draws() -> None:
+    """The browser viewer filters a map's points by the same two numbers as ``contacts_from_maps``."""
+    import re
+    from pathlib import Path
+
+    import forcegrasp.service.viewer as viewer_pkg
+
+    js = (Path(viewer_pkg.__file__).parent / "static" / "viewer.js").read_text()
+    for name in ("CONTACT_THRESHOLD", "FORCE_FLOOR_N"):
+        m = re.search(rf"^const {name} = ([0-9.e-]+);", js, re.M)
+        assert m is not None, name
+        assert float(m.group(1)) == getattr(sc, name)

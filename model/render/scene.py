@@ -13,6 +13,10 @@ import numpy as np
 
 # A point of a contact map counts as a contact from this likelihood on (maps are in [0, 1]).
 CONTACT_THRESHOLD = 0.5
+# Below the threshold a point is still drawn when it carries at least this normal force (newtons). A
+# generator's decoded force map is positive everywhere (micronewtons away from its contacts), so
+# "any force" would draw every point of the object.
+FORCE_FLOOR_N = 1e-3
 
 
 @dataclass
@@ -140,14 +144,15 @@ def contacts_from_maps(
         contact: (N,) contact likelihood in [0, 1].
         force: (N,) normal force, newtons.
     Returns:
-        ((C, 3) points, (C,) forces) of the points with ``contact >= threshold`` or a force.
+        ((C, 3) points, (C,) forces) of the points with ``contact >= threshold`` or a force of at
+        least ``FORCE_FLOOR_N``.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     c = np.asarray(contact, dtype=np.float64).reshape(-1)
     fo = np.asarray(force, dtype=np.float64).reshape(-1)
     if not (len(p) == len(c) == len(fo)):
         raise ValueError(f"map lengths differ: {len(p)} points, {len(c)} contact, {len(fo)} force")
-    keep = (c >= threshold) | (fo > 0)
+    keep = (c >= threshold) | (fo >= FORCE_FLOOR_N)
     return p[keep], fo[keep]
 
 

@@ -13,6 +13,7 @@ const OBJECT_RGB = 0x5b8fd6; // steel blue
 const ARROW_RGB = 0xb2182b; // keypoint forces
 const GRAVITY_RGB = 0x2a7f2a;
 const CONTACT_THRESHOLD = 0.5;
+const FORCE_FLOOR_N = 1e-3; // as model/render/scene.py: a generator's trace force is not a contact
 // matplotlib's plasma at five stops (the colour bar of `forcegrasp render` too)
 const PLASMA = [
   [0.0, [0.050, 0.030, 0.528]],
@@ -264,7 +265,7 @@ function showForces(view, data, i, size) {
   if (maps && maps.points && maps.points.length) {
     const keep = [];
     for (let k = 0; k < maps.points.length; k++) {
-      if (maps.contact[k] >= CONTACT_THRESHOLD || maps.force[k] > 0) keep.push(k);
+      if (maps.contact[k] >= CONTACT_THRESHOLD || maps.force[k] >= FORCE_FLOOR_N) keep.push(k);
     }
     keep.sort((a, b) => maps.force[a] - maps.force[b]); // strongest drawn last, on top
     const pos = new Float32Array(keep.length * 3);
@@ -460,7 +461,7 @@ function prepare(hand, response, object) {
     g.keypointMax = 0;
     if (g.maps && g.maps.force) {
       g.maps.force.forEach((f, k) => {
-        if (g.maps.contact[k] >= CONTACT_THRESHOLD || f > 0) g.contactMax = Math.max(g.contactMax, f);
+        if (g.maps.contact[k] >= CONTACT_THRESHOLD || f >= FORCE_FLOOR_N) g.contactMax = Math.max(g.contactMax, f);
       });
     }
     if (g.keypoints && g.keypoints.forces) g.keypointMax = Math.max(0, ...g.keypoints.forces);
