@@ -229,16 +229,19 @@ def _is_sequence_of_maps(maps: Any) -> bool:
     return True
 
 
-def stage1_registration(layer: Any, t: Targets) -> tuple[torch.Tensor, torch.Tensor]:
-    """Closed-form stage 1: global_orient (B, 3), transl (B, 3) of the mean-pose hand.
-
-    Weights are the keypoints' normal forces (uniform when all are zero), times the mask.
-    """
+def registration_points(layer: Any, t: Targets) -> tuple[torch.Tensor, torch.Tensor]:
+    """Stage 1's correspondences: the mean-pose part centres of the keypoint parts (B, K, 3) and
+    their weights (B, K), the keypoints' normal forces (uniform when all are zero) times the mask."""
     centres = torch.as_tensor(layer.part_centres, dtype=torch.float32)  # (16, 3)
-    src = centres[t.kp_parts]  # (B, K, 3)
     w = t.kp_forces.clamp(min=0.0) * t.kp_mask
     no_force = w.sum(-1, keepdim=True) <= 1e-9
-    w = torch.where(no_force, t.kp_mask, w)
+    return centres[t.kp_parts], torch.where(no_force, t.kp_mask, w)
+
+
+def stage1_registration(layer: Any, t: Targets) -> tuple[torch.Tensor, torch.Tensor]:
+    """Closed-form stage 1: global_orient (B, 3), transl (B, 3) of the mean-pose hand, registered
+    onto the keypoint targets (:func:`registration_points`)."""
+    src, w = registration_points(layer, t)
     rot, tr = weighted_kabsch(src, t.kp_targets, w)
     root = _root_joint(layer)
     return rigid_to_hand_params(rot, tr, root)
@@ -295,6 +298,13 @@ def _limits(layer: Any) -> tuple[torch.Tensor, torch.Tensor]:
     return lo, hi
 
 
+def keypoint_term(out: HandOutput, t: Targets) -> torch.Tensor:
+    """L_kp per grasp (B,), m^2: the part centres of ``out`` against the keypoint targets."""
+    return L.keypoint_loss(
+        L.part_centres_from_joints(out.joints), t.kp_parts, t.kp_targets, t.kp_mask
+    )
+
+
 def stage3_terms(
     obj: GraspObject,
     layer: Any,
@@ -308,8 +318,7 @@ def stage3_terms(
 
     ``nn``: cached ``(idx, nearest)`` of :func:`losses.target_vertex_index` (computed when None).
     """
-    centres = L.part_centres_from_joints(out.joints)
-    kp = L.keypoint_loss(centres, t.kp_parts, t.kp_targets, t.kp_mask)
+    kp = keypoint_term(out, t)
     if nn is None:
         nn = contact_vertex_index(obj_points, out, t, cfg)
     idx, nearest = nn
@@ -377,10 +386,7 @@ def flipped_starts(
     root = _root_joint(layer).to(tr.dtype)
     rot = axis_angle_to_matrix(go)
     rigid_t = tr + root - (rot @ root.unsqueeze(-1)).squeeze(-1)  # x -> R x + t of the MANO motion
-    centres = torch.as_tensor(layer.part_centres, dtype=torch.float32)
-    src = centres[t.kp_parts]
-    w = t.kp_forces.clamp(min=0.0) * t.kp_mask
-    w = torch.where(w.sum(-1, keepdim=True) <= 1e-9, t.kp_mask, w)
+    src, w = registration_points(layer, t)
     rots, ts = flipped_registrations(rot, rigid_t, src, t.kp_targets, w)  # (B, 3, 3, 3), (B, 3, 3)
     go_c, tr_c = rigid_to_hand_params(rots.reshape(-1, 3, 3), ts.reshape(-1, 3), root)
     return go_c, tr_c
@@ -418,9 +424,7 @@ def run_stage2(
     for _ in range(cfg.stage2_steps):
         opt.zero_grad(set_to_none=True)
         out = layer(global_orient=go, hand_pose=pose_argument(layer, pose), betas=betas, transl=tr)
-        kp = L.keypoint_loss(
-            L.part_centres_from_joints(out.joints), t.kp_parts, t.kp_targets, t.kp_mask
-        )
+        kp = keypoint_term(out, t)
         loss = cfg.kp_scale_per_m2 * kp
         if cfg.stage2_w_pene > 0:
             pene = L.sdf_penetration(obj.sdf(out.vertices), cfg.pene_sdf_margin_m)
@@ -452,9 +456,7 @@ def best_start(
     """
     with torch.no_grad():
         out = layer(global_orient=go, hand_pose=pose_argument(layer, pose), transl=tr)
-        kp = L.keypoint_loss(
-            L.part_centres_from_joints(out.joints), t.kp_parts, t.kp_targets, t.kp_mask
-        )
+        kp = keypoint_term(out, t)
         pene = L.sdf_penetration(obj.sdf(out.vertices), cfg.pene_sdf_margin_m)
         score = cfg.w_kp * cfg.kp_scale_per_m2 * kp + cfg.w_pene * cfg.pene_scale_per_m * pene
     return score.reshape(-1, starts).argmin(dim=1)
@@ -519,9 +521,7 @@ def optimize_grasp(
         rows = torch.arange(bsz) * starts + best
         go0, tr0 = go_s[rows], tr_s[rows]
         go, tr, pose = go[rows], tr[rows], pose[rows]
-    go = go.detach().clone().requires_grad_(True)
-    tr = tr.detach().clone().requires_grad_(True)
-    pose = pose.detach().clone().requires_grad_(True)
+    go, tr, pose = go.requires_grad_(True), tr.requires_grad_(True), pose.requires_grad_(True)
     betas = torch.zeros(bsz, 10, requires_grad=True)
 
     # Stage 3: the full loss on shape and pose.
