@@ -121,6 +121,10 @@ def main() -> int:
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
     )
     ap.add_argument("--out", default=None, help="JSON lines of every grasp")
+    ap.add_argument(
+        "--tag", default="", help="prefix of every variant name (another checkpoint, say: set "
+        "$FORCEGRASP_GENERATOR_CHECKPOINT and tag its rows)",
+    )  # fmt: skip
     ap.add_argument("--summarize", nargs="+", default=None, help="JSON-lines files to compare")
     ap.add_argument(
         "--base", nargs="+", default=["pred", "mean"], help="variants --summarize compares against"
@@ -190,7 +194,7 @@ def main() -> int:
             res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
             dt = time.perf_counter() - t0
             meshes, _ = hands_from_method_output(res.hand)
-            name_v = fv if fit == "base" else f"{fv}-{fit}"
+            name_v = args.tag + (fv if fit == "base" else f"{fv}-{fit}")
             name_v += f"-d{args.draws}" if args.draws > 1 else ""
             name_v += f"-{sel}" if sel != "energy" else ""
             base = {"object": name, "rot": i, "seed": args.seed, "kp_energy": kps[0].energy,

@@ -56,6 +56,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--learned-prior", action="store_true",
         help="each cVAE stage's prior computed from its condition instead of N(0, I)",
     )  # fmt: skip
+    p.add_argument(
+        "--max-displacement", type=float, default=None, metavar="M",
+        help="train and validate only on grasps whose labelling displacement after 1 s is below "
+        "M metres (the grasps that held; default: all)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--val-fraction", type=float, default=0.1, help="share of samples held out, by object"
@@ -96,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
             "lr": args.lr,
             "n_points": args.n_points,
             "seed": args.seed,
+            "max_displacement_m": args.max_displacement,
         }.items()
         if v is not None
     }
@@ -127,6 +133,14 @@ def run(args: argparse.Namespace) -> int:
         f"{len(samples)} samples from {len(shards)} shards: {len(train)} train, {len(val)} "
         f"validation ({len({s.object for s in val})} held-out objects)"
     )
+    if cfg.max_displacement_m is not None:
+        from forcegrasp.model.generator.train import held_samples
+
+        log(
+            f"below {cfg.max_displacement_m} m of labelling displacement: "
+            f"{len(held_samples(train, cfg.max_displacement_m))} train, "
+            f"{len(held_samples(val, cfg.max_displacement_m))} validation"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     csv = args.csv or args.out.with_suffix(".csv")
     try:
@@ -139,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     summary = {
         "samples": len(samples),
+        "max_displacement_m": cfg.max_displacement_m,
         "train": len(train),
         "validation": len(val),
         "shards": len(shards),

@@ -38,7 +38,11 @@ class TrainConfig:
     """Optimisation settings. ``n_points``: train on the first ``n_points`` samples of each object
     (the samples are drawn i.i.d. by area, so the first n are an area-weighted sample of n); None
     keeps them all. ``cache_grouping``: compute PointNet++'s sampling and grouping once per
-    object-rotation (``LabelledSample.geometry_key``) instead of at every step (same result)."""
+    object-rotation (``LabelledSample.geometry_key``) instead of at every step (same result).
+    ``max_displacement_m``: train and validate only on the samples whose labelling displacement
+    (``LabelledSample.displacement_m``, after 1 s for v2 records) is below this, metres: the grasps
+    that held in the labelling scene (``held_samples``); None keeps them all (the paper's, whose
+    GRAB grasps are human grasps that hold)."""
 
     epochs: int = 100
     batch_size: int = 8
@@ -47,6 +51,7 @@ class TrainConfig:
     weights: LossWeights = LossWeights()
     n_points: int | None = None
     cache_grouping: bool = True
+    max_displacement_m: float | None = None
 
 
 # Named recipes: (training settings, network). "paper": the authors' configuration (PROTOCOL.md).
@@ -93,6 +98,18 @@ class TrainResult:
         dict[str, float]
     ]  # one row per epoch: mean loss and terms (val_* with validation)
     mean_contact_force_n: float = float("nan")  # ``mean_contact_force`` of the training samples
+
+
+def held_samples(
+    samples: Sequence[LabelledSample], max_displacement_m: float | None
+) -> list[LabelledSample]:
+    """The samples whose labelling displacement is below ``max_displacement_m`` (metres), in their
+    order; all of them when it is None. ``ValueError`` when it is not positive."""
+    if max_displacement_m is None:
+        return list(samples)
+    if not max_displacement_m > 0.0:
+        raise ValueError(f"max_displacement_m must be > 0, got {max_displacement_m}")
+    return [s for s in samples if s.displacement_m < max_displacement_m]
 
 
 def mean_contact_force(
@@ -223,6 +240,12 @@ def train_generator(
     cfg = config or TrainConfig()
     if not samples:
         raise ValueError("no training samples")
+    samples = held_samples(samples, cfg.max_displacement_m)
+    val_samples = held_samples(val_samples, cfg.max_displacement_m)
+    if not samples:
+        raise ValueError(
+            f"no training sample has a labelling displacement below {cfg.max_displacement_m} m"
+        )
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     state: dict[str, Any] | None = None
