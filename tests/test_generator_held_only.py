@@ -65,7 +65,10 @@ def test_train_command_takes_the_limit(tmp_path, capsys) -> None:
     info = checkpoint_info(tmp_path / "a.pt")
     assert info.train_config is not None and info.train_config["max_displacement_m"] == 0.035
     assert info.data is not None and info.data["train_samples"] == 3
-    assert '"max_displacement_m": 0.035' in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert '"max_displacement_m": 0.035' in out and '"train": 3' in out
     assert main([*args, "--out", str(tmp_path / "b.pt"), "--max-displacement", "0.001"]) == 2
     assert "no training sample" in capsys.readouterr().err
     assert not (tmp_path / "b.pt").exists()
+    assert main([*args, "--out", str(tmp_path / "c.pt"), "--max-displacement", "-1"]) == 2
+    assert "must be > 0" in capsys.readouterr().out

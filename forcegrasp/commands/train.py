@@ -80,10 +80,14 @@ def run(args: argparse.Namespace) -> int:
     from forcegrasp.model.data.reader import load_training_samples, shard_files, split_by_object
     from forcegrasp.model.generator.train import (
         CONFIGS,
+        held_samples,
         print_progress,
         train_generator,
     )
 
+    if args.max_displacement is not None and not args.max_displacement > 0.0:
+        print(f"forcegrasp train: --max-displacement must be > 0, got {args.max_displacement}")
+        return 2
     try:
         shards = shard_files(args.data)
     except FileNotFoundError as exc:
@@ -133,13 +137,12 @@ def run(args: argparse.Namespace) -> int:
         f"{len(samples)} samples from {len(shards)} shards: {len(train)} train, {len(val)} "
         f"validation ({len({s.object for s in val})} held-out objects)"
     )
+    n_train = len(held_samples(train, cfg.max_displacement_m))
+    n_val = len(held_samples(val, cfg.max_displacement_m))
     if cfg.max_displacement_m is not None:
-        from forcegrasp.model.generator.train import held_samples
-
         log(
-            f"below {cfg.max_displacement_m} m of labelling displacement: "
-            f"{len(held_samples(train, cfg.max_displacement_m))} train, "
-            f"{len(held_samples(val, cfg.max_displacement_m))} validation"
+            f"below {cfg.max_displacement_m} m of labelling displacement: {n_train} train, "
+            f"{n_val} validation"
         )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     csv = args.csv or args.out.with_suffix(".csv")
@@ -154,8 +157,8 @@ def run(args: argparse.Namespace) -> int:
     summary = {
         "samples": len(samples),
         "max_displacement_m": cfg.max_displacement_m,
-        "train": len(train),
-        "validation": len(val),
+        "train": n_train,
+        "validation": n_val,
         "shards": len(shards),
         "config": args.config,
         "csv": str(csv),
