@@ -6,8 +6,9 @@ Issue 11 asks whether the synthesizer's closing step, run after the optimiser, m
 grasps hold. The optimiser's grasps barely touch (about 0.3 mm deepest vertex): the kind of grasp on
 which the closing trial (``results/closing_trial``) measured its one clear gain. For each object
 rotation one generator draw is made; its keypoints are chosen with the predicted forces (``pred``,
-the shipped ``force-aware``) and with the training mean force (``mean``, the ``avg-force``
-ablation); each is optimised once, scored, then closed with each closing setting and scored again,
+the shipped ``force-aware``), with the training mean force (``mean``, the ``avg-force``
+ablation) or with the expected force under the predicted bin probabilities (``expect``, no
+soft-argmax sharpening); each is optimised once, scored, then closed with each closing setting and scored again,
 so every comparison is paired on the same optimised hand.
 
 Closing settings (``--close NAME ...``, from ``CLOSINGS``; default ``c3``; none with a bare
@@ -106,7 +107,9 @@ def main() -> int:
     ap.add_argument("--set", choices=("small", "full"), default="small")
     ap.add_argument("--rotations", type=int, default=2)
     ap.add_argument("--seed", type=int, default=100)
-    ap.add_argument("--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean"))
+    ap.add_argument(
+        "--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean", "expect")
+    )
     ap.add_argument("--close", nargs="*", default=["c3"], choices=sorted(CLOSINGS))
     ap.add_argument("--fit", nargs="+", default=["base"], choices=list(FITS))
     ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
@@ -164,7 +167,12 @@ def main() -> int:
     for name, i, obj, seed, maps, mean_n, g in draws:
         combos = ((fv, fit, sel) for fv in args.forces for fit in args.fit for sel in args.select)
         for fv, fit, sel in combos:
-            m = maps if fv == "pred" else with_mean_force(maps, mean_n)
+            if fv == "pred":
+                m = maps
+            elif fv == "expect":  # the expected force under the bin probabilities (no sharpening)
+                m = dataclasses.replace(maps, force=maps.force_expected)
+            else:
+                m = with_mean_force(maps, mean_n)
             offset_m, kw = FITS[fit]
             t0 = time.perf_counter()
             rule = force_keypoints(g)
