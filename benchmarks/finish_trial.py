@@ -62,6 +62,24 @@ FITS: dict[str, tuple[float, dict]] = {
 }
 
 
+def energy_order(kps: list[Any], tie_tol: float = 1e-9) -> list[int]:
+    """Draws with keypoints by keypoint energy, least first; energies within ``tie_tol`` of zero
+    count as zero and ties keep the draw order (as ``force_aware.least_energy_draw``, whose
+    choice comes first)."""
+    e = {d: float(k.energy) for d, k in enumerate(kps) if k is not None}
+    return sorted(e, key=lambda d: (0.0 if e[d] <= tie_tol else e[d], d))
+
+
+def humanlike_choice(scores: list[Any]) -> int:
+    """The first of ``scores`` (``humanlike.HumanlikeScore``) with pad opposition and no tray pose,
+    else the first with pad opposition, else 0."""
+    for want in (lambda h: h.pad_opposition and not h.tray, lambda h: h.pad_opposition):
+        for i, h in enumerate(scores):
+            if want(h):
+                return i
+    return 0
+
+
 def six_direction_energy(kp: Any, obj: Any, gravity_mps2: np.ndarray) -> float:
     """The stability energies of keypoint selection ``kp`` (its centres, normals and forces) summed
     over six gravity directions of the same magnitude as ``gravity_mps2 (3,)``: ``+-g`` and
@@ -115,10 +133,12 @@ def main() -> int:
     ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
     ap.add_argument(
         "--select", nargs="+", default=["energy"],
-        choices=("energy", "six-tie", "six-sum", "opp-tie"),
+        choices=("energy", "six-tie", "six-sum", "opp-tie", "hl2", "hl3", "hl4"),
         help="how the draw is chosen: least energy; ties broken by the six-direction energy; "
         "least energy plus six-direction energy; ties to the first draw whose keypoints oppose "
-        "the thumb to a finger (keypoint_opposition)",
+        "the thumb to a finger (keypoint_opposition); hlK: the K draws of least energy are all "
+        "optimised and the first final hand (by energy) with pad opposition and no tray pose is "
+        "kept (humanlike_choice)",
     )  # fmt: skip
     ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
@@ -149,6 +169,7 @@ def main() -> int:
 
     from forcegrasp.model.ablations import with_mean_force
     from forcegrasp.model.evaluate.benchmark import hands_from_method_output
+    from forcegrasp.model.evaluate.humanlike import humanlike_score
     from forcegrasp.model.force_aware import (
         force_keypoints,
         least_energy_draw,
@@ -178,7 +199,7 @@ def main() -> int:
             rule = force_keypoints(g)
             every = [rule(obj, m, d) for d in range(args.draws)]
             j = least_energy_draw(every)
-            if sel != "energy":
+            if sel != "energy" and not sel.startswith("hl"):
                 six = (
                     [np.inf if k is None else six_direction_energy(k, obj, g) for k in every]
                     if sel.startswith("six")
@@ -193,15 +214,21 @@ def main() -> int:
                     j = int(opposed[0]) if opposed else int(tied[0])
                 else:
                     j = int(np.argmin(e + np.array(six)))
-            m = select_draws(m, [j])
+            rows_k = energy_order(every)[: int(sel[2:])] if sel.startswith("hl") else [j]
+            m = select_draws(m, rows_k)
             kps = [
                 dataclasses.replace(
-                    every[j], targets=every[j].centres + offset_m * every[j].normals
+                    every[d], targets=every[d].centres + offset_m * every[d].normals
                 )
+                for d in rows_k
             ]
             res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
-            dt = time.perf_counter() - t0
             meshes, _ = hands_from_method_output(res.hand)
+            pick = 0
+            if sel.startswith("hl"):
+                pick = humanlike_choice([humanlike_score(h, obj) for h in meshes])
+                j, kps, meshes = rows_k[pick], [kps[pick]], [meshes[pick]]
+            dt = time.perf_counter() - t0
             name_v = args.tag + (fv if fit == "base" else f"{fv}-{fit}")
             name_v += f"-d{args.draws}" if args.draws > 1 else ""
             name_v += f"-{sel}" if sel != "energy" else ""
@@ -209,8 +236,10 @@ def main() -> int:
                     "draw": j, "kp_opp": keypoint_opposition(kps[0]),
                     "kp_force_n": float(np.sum(kps[0].forces))}  # fmt: skip
             record(rows, {"variant": name_v, "sec": dt} | base | score_row(meshes[0], obj))
-            params = {"global_orient": res.global_orient, "hand_pose": res.hand_pose,
-                      "transl": res.transl, "betas": res.betas}  # fmt: skip
+            params = {"global_orient": res.global_orient[pick : pick + 1],
+                      "hand_pose": res.hand_pose[pick : pick + 1],
+                      "transl": res.transl[pick : pick + 1],
+                      "betas": res.betas[pick : pick + 1]}  # fmt: skip
             for c in args.close:
                 t1 = time.perf_counter()
                 ch = close_hand(params, obj, layer, ClosingConfig(**CLOSINGS[c]))
