@@ -7,8 +7,9 @@ grasps hold. The optimiser's grasps barely touch (about 0.3 mm deepest vertex): 
 which the closing trial (``results/closing_trial``) measured its one clear gain. For each object
 rotation one generator draw is made; its keypoints are chosen with the predicted forces (``pred``,
 the shipped ``force-aware``), with the training mean force (``mean``, the ``avg-force``
-ablation) or with the expected force under the predicted bin probabilities (``expect``, no
-soft-argmax sharpening); each is optimised once, scored, then closed with each closing setting and scored again,
+ablation), with the expected force under the predicted bin probabilities (``expect``, no
+soft-argmax sharpening) or with the predicted force plus the training mean at every point
+(``sum``); each is optimised once, scored, then closed with each closing setting and scored again,
 so every comparison is paired on the same optimised hand.
 
 Closing settings (``--close NAME ...``, from ``CLOSINGS``; default ``c3``; none with a bare
@@ -126,7 +127,7 @@ def main() -> int:
     ap.add_argument("--rotations", type=int, default=2)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument(
-        "--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean", "expect")
+        "--forces", nargs="+", default=["pred", "mean"], choices=("pred", "mean", "expect", "sum")
     )
     ap.add_argument("--close", nargs="*", default=["c3"], choices=sorted(CLOSINGS))
     ap.add_argument("--fit", nargs="+", default=["base"], choices=list(FITS))
@@ -192,6 +193,9 @@ def main() -> int:
                 m = maps
             elif fv == "expect":  # the expected force under the bin probabilities (no sharpening)
                 m = dataclasses.replace(maps, force=maps.force_expected)
+            elif fv == "sum":  # the predicted force plus the training mean at every point
+                assert maps.force is not None
+                m = dataclasses.replace(maps, force=maps.force + mean_n)
             else:
                 m = with_mean_force(maps, mean_n)
             offset_m, kw = FITS[fit]
