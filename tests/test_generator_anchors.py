@@ -61,9 +61,11 @@ def test_shapes_ranges_and_anchors_among_the_points() -> None:
     # one latent for the anchor stage, one for the forces
     assert out.kl_dims is not None and out.kl_dims.shape == (2, 32)
     assert out.anchors is not None and out.anchors.shape == (2, 16, 3)
-    assert float(out.contact.min()) >= 0.0 and float(out.contact.max()) <= 1.0
+    c = out.contact.detach()
+    assert float(c.min()) >= 0.0 and float(c.max()) <= 1.0
     # the snapped anchors are convex combinations of the points: inside the sphere's bounding box
-    dec = m.anchor_vae.decode(m.point_features(pts, nrm), pts, torch.randn(2, 16))
+    with torch.no_grad():
+        dec = m.anchor_vae.decode(m.point_features(pts, nrm), pts, torch.randn(2, 16))
     assert float(dec.anchors.abs().max()) <= 0.05 + 1e-6
     assert dec.raw_anchors.shape == (2, 16, 3) and float(dec.radius_m.min()) >= 0.002
     draws = m.sample_one_object(pts[0], nrm[0], 3, torch.Generator().manual_seed(0))
