@@ -81,6 +81,36 @@ def humanlike_choice(scores: list[Any]) -> int:
     return 0
 
 
+def six_direction_qp(obj: Any, hand: Any, b: int) -> list[float]:
+    """The force-closure QP energy of grasp ``b`` of ``hand`` (a ``HandOutput``) with its parts'
+    soft contacts within ``SynthConfig().contact_dist_m`` (as ``assess.assess_hands``), under
+    gravity along +x, -x, +y, -y, +z, -z of the object's frame, in that order (|a|^2, m^2/s^4;
+    0: the contacts can hold the 1 kg object)."""
+    import torch
+
+    from forcegrasp.model.optimize import losses as L
+    from forcegrasp.model.optimize.assess import soft_part_contacts, solve_contacts
+    from forcegrasp.model.optimize.config import SynthConfig
+
+    cfg = SynthConfig()
+    pts = torch.as_tensor(obj.points, dtype=torch.float32)
+    nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
+    with torch.no_grad():
+        per_part, _ = L.part_distances(pts, hand.vertices[b : b + 1].float(), hand.parts)
+        cp, cn, _, dmin = soft_part_contacts(per_part, pts, nrm)
+    act = dmin[0].numpy() < cfg.contact_dist_m
+    if not act.any():
+        return [float("inf")] * 6
+    radius = float(np.linalg.norm(obj.points, axis=1).max())
+    inertia = 0.4 * cfg.mass_kg * radius**2
+    p, n = cp[0].double().numpy(), cn[0].double().numpy()
+    out = []
+    for axis in np.vstack([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]]:
+        sol, _ = solve_contacts(p, n, np.ones(len(p)), act, axis * cfg.gravity_mps2, cfg, inertia)
+        out.append(float(sol.energy))
+    return out
+
+
 def six_direction_energy(kp: Any, obj: Any, gravity_mps2: np.ndarray) -> float:
     """The stability energies of keypoint selection ``kp`` (its centres, normals and forces) summed
     over six gravity directions of the same magnitude as ``gravity_mps2 (3,)``: ``+-g`` and
@@ -134,12 +164,14 @@ def main() -> int:
     ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
     ap.add_argument(
         "--select", nargs="+", default=["energy"],
-        choices=("energy", "six-tie", "six-sum", "opp-tie", "hl2", "hl3", "hl4"),
+        choices=("energy", "six-tie", "six-sum", "opp-tie", "hl2", "hl3", "hl4", "all3"),
         help="how the draw is chosen: least energy; ties broken by the six-direction energy; "
         "least energy plus six-direction energy; ties to the first draw whose keypoints oppose "
         "the thumb to a finger (keypoint_opposition); hlK: the K draws of least energy are all "
         "optimised and the first final hand (by energy) with pad opposition and no tray pose is "
-        "kept (humanlike_choice)",
+        "kept (humanlike_choice); all3: the 3 least-energy draws are optimised and every one is "
+        "scored, with its contacts' force-closure energy under the six axis directions "
+        "(six_direction_qp; a row per candidate, 'cand' its rank)",
     )  # fmt: skip
     ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
@@ -203,7 +235,7 @@ def main() -> int:
             rule = force_keypoints(g)
             every = [rule(obj, m, d) for d in range(args.draws)]
             j = least_energy_draw(every)
-            if sel != "energy" and not sel.startswith("hl"):
+            if sel in ("six-tie", "six-sum", "opp-tie"):
                 six = (
                     [np.inf if k is None else six_direction_energy(k, obj, g) for k in every]
                     if sel.startswith("six")
@@ -218,7 +250,8 @@ def main() -> int:
                     j = int(opposed[0]) if opposed else int(tied[0])
                 else:
                     j = int(np.argmin(e + np.array(six)))
-            rows_k = energy_order(every)[: int(sel[2:])] if sel.startswith("hl") else [j]
+            many = sel.startswith("hl") or sel == "all3"
+            rows_k = energy_order(every)[: int(sel[-1])] if many else [j]
             m = select_draws(m, rows_k)
             kps = [
                 dataclasses.replace(
@@ -229,6 +262,15 @@ def main() -> int:
             res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
             meshes, _ = hands_from_method_output(res.hand)
             pick = 0
+            if sel == "all3":
+                name_a = args.tag + f"{fv}-{fit}-d{args.draws}-all3"
+                for c, (d, mesh) in enumerate(zip(rows_k, meshes, strict=True)):
+                    row = {"variant": name_a, "sec": time.perf_counter() - t0, "cand": c,
+                           "draw": d, "object": name, "rot": i,
+                           "seed": args.seed, "kp_energy": every[d].energy,
+                           "qp6": six_direction_qp(obj, res.hand, c)}  # fmt: skip
+                    record(rows, row | score_row(mesh, obj))
+                continue
             if sel.startswith("hl"):
                 pick = humanlike_choice([humanlike_score(h, obj) for h in meshes])
                 j, kps, meshes = rows_k[pick], [kps[pick]], [meshes[pick]]
