@@ -81,11 +81,24 @@ def humanlike_choice(scores: list[Any]) -> int:
     return 0
 
 
-def six_direction_qp(obj: Any, hand: Any, b: int) -> list[float]:
+AXES6 = np.vstack([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]]  # +x, -x, +y, -y, +z, -z
+
+
+def sphere32() -> np.ndarray:
+    """(32, 3) directions spread over the sphere (``grip.sphere_directions``), turned by a fixed
+    rotation (seed 0) so that none is tied to the object frame's axes."""
+    from scipy.spatial.transform import Rotation
+
+    from forcegrasp.model.optimize.grip import sphere_directions
+
+    return sphere_directions(32).double().numpy() @ Rotation.random(random_state=0).as_matrix().T
+
+
+def direction_qp(obj: Any, hand: Any, b: int, directions: np.ndarray = AXES6) -> list[float]:
     """The force-closure QP energy of grasp ``b`` of ``hand`` (a ``HandOutput``) with its parts'
     soft contacts within ``SynthConfig().contact_dist_m`` (as ``assess.assess_hands``), under
-    gravity along +x, -x, +y, -y, +z, -z of the object's frame, in that order (|a|^2, m^2/s^4;
-    0: the contacts can hold the 1 kg object)."""
+    gravity along each of ``directions`` (D, 3) unit, object frame (|a|^2, m^2/s^4; 0: the
+    contacts can hold the 1 kg object). Default: the six axis directions."""
     import torch
 
     from forcegrasp.model.optimize import losses as L
@@ -100,12 +113,12 @@ def six_direction_qp(obj: Any, hand: Any, b: int) -> list[float]:
         cp, cn, _, dmin = soft_part_contacts(per_part, pts, nrm)
     act = dmin[0].numpy() < cfg.contact_dist_m
     if not act.any():
-        return [float("inf")] * 6
+        return [float("inf")] * len(directions)
     radius = float(np.linalg.norm(obj.points, axis=1).max())
     inertia = 0.4 * cfg.mass_kg * radius**2
     p, n = cp[0].double().numpy(), cn[0].double().numpy()
     out = []
-    for axis in np.vstack([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]]:
+    for axis in directions:
         sol, _ = solve_contacts(p, n, np.ones(len(p)), act, axis * cfg.gravity_mps2, cfg, inertia)
         out.append(float(sol.energy))
     return out
@@ -170,8 +183,8 @@ def main() -> int:
         "the thumb to a finger (keypoint_opposition); hlK: the K draws of least energy are all "
         "optimised and the first final hand (by energy) with pad opposition and no tray pose is "
         "kept (humanlike_choice); all3: the 3 least-energy draws are optimised and every one is "
-        "scored, with its contacts' force-closure energy under the six axis directions "
-        "(six_direction_qp; a row per candidate, 'cand' its rank)",
+        "scored, with its contacts' force-closure energy under the six axis directions and under 32 "
+        "directions over the sphere (direction_qp; a row per candidate, 'cand' its rank)",
     )  # fmt: skip
     ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
@@ -268,7 +281,8 @@ def main() -> int:
                     row = {"variant": name_a, "sec": time.perf_counter() - t0, "cand": c,
                            "draw": d, "object": name, "rot": i,
                            "seed": args.seed, "kp_energy": every[d].energy,
-                           "qp6": six_direction_qp(obj, res.hand, c)}  # fmt: skip
+                           "qp6": direction_qp(obj, res.hand, c),
+                           "qp32": direction_qp(obj, res.hand, c, sphere32())}  # fmt: skip
                     record(rows, row | score_row(mesh, obj))
                 continue
             if sel.startswith("hl"):
