@@ -231,6 +231,7 @@ def main() -> int:
     layer = HandLayer.default()
     rows: list[dict] = []
     draws = object_draws(args.set, args.rotations, args.seed, (shard_i, shard_n), args.draws)
+    dirs32 = sphere32()  # the same 32 directions for every candidate
     for name, i, obj, seed, maps, mean_n, g in draws:
         combos = ((fv, fit, sel) for fv in args.forces for fit in args.fit for sel in args.select)
         for fv, fit, sel in combos:
@@ -282,7 +283,7 @@ def main() -> int:
                            "draw": d, "object": name, "rot": i,
                            "seed": args.seed, "kp_energy": every[d].energy,
                            "qp6": direction_qp(obj, res.hand, c),
-                           "qp32": direction_qp(obj, res.hand, c, sphere32())}  # fmt: skip
+                           "qp32": direction_qp(obj, res.hand, c, dirs32)}  # fmt: skip
                     record(rows, row | score_row(mesh, obj))
                 continue
             if sel.startswith("hl"):

@@ -85,8 +85,10 @@ def run(args: argparse.Namespace) -> int:
         train_generator,
     )
 
-    if args.max_displacement is not None and not args.max_displacement > 0.0:
-        print(f"forcegrasp train: --max-displacement must be > 0, got {args.max_displacement}")
+    try:  # the limit is checked before any data loads
+        held_samples([], args.max_displacement)
+    except ValueError as exc:
+        print(f"forcegrasp train: --max-displacement: {exc}")
         return 2
     try:
         shards = shard_files(args.data)

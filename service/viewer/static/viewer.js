@@ -14,6 +14,8 @@ const ARROW_RGB = 0xb2182b; // keypoint forces
 const GRAVITY_RGB = 0x2a7f2a;
 const CONTACT_THRESHOLD = 0.5;
 const FORCE_FLOOR_N = 1e-3; // as model/render/scene.py: a generator's trace force is not a contact
+// A map point drawn as a contact (as scene.contacts_from_maps): likely enough, or carrying a force.
+const isShownContact = (contact, force) => contact >= CONTACT_THRESHOLD || force >= FORCE_FLOOR_N;
 // matplotlib's plasma at five stops (the colour bar of `forcegrasp render` too)
 const PLASMA = [
   [0.0, [0.050, 0.030, 0.528]],
@@ -265,7 +267,7 @@ function showForces(view, data, i, size) {
   if (maps && maps.points && maps.points.length) {
     const keep = [];
     for (let k = 0; k < maps.points.length; k++) {
-      if (maps.contact[k] >= CONTACT_THRESHOLD || maps.force[k] >= FORCE_FLOOR_N) keep.push(k);
+      if (isShownContact(maps.contact[k], maps.force[k])) keep.push(k);
     }
     keep.sort((a, b) => maps.force[a] - maps.force[b]); // strongest drawn last, on top
     const pos = new Float32Array(keep.length * 3);
@@ -461,7 +463,7 @@ function prepare(hand, response, object) {
     g.keypointMax = 0;
     if (g.maps && g.maps.force) {
       g.maps.force.forEach((f, k) => {
-        if (g.maps.contact[k] >= CONTACT_THRESHOLD || f >= FORCE_FLOOR_N) g.contactMax = Math.max(g.contactMax, f);
+        if (isShownContact(g.maps.contact[k], f)) g.contactMax = Math.max(g.contactMax, f);
       });
     }
     if (g.keypoints && g.keypoints.forces) g.keypointMax = Math.max(0, ...g.keypoints.forces);
