@@ -29,7 +29,7 @@ import numpy as np
 from forcegrasp.model.force_aware import (
     SampledMaps,
     draw_with_keypoints,
-    force_keypoints,
+    force_aware_grasps,
     keypoints_by_rule,
     optimise_on_maps,
 )
@@ -100,20 +100,13 @@ def avg_force_grasps(
     layer: Any = None,
     optim_config: Any = None,
     draws_per_grasp: int = 1,
+    candidates: int = 1,
 ) -> tuple[SampledMaps, list[Any], Any]:
-    """``n`` grasps of the ``avg-force`` ablation: the full method on maps whose forces are all
-    ``mean_force_n`` newtons (with ``draws_per_grasp`` > 1, the least-energy draw chosen with
-    those forces)."""
-    g_mps2 = gravity_from_direction(gravity)
-    maps, kps = draw_with_keypoints(
-        model,
-        bins,
-        obj,
-        n,
-        g_mps2,
-        seed,
-        force_keypoints(g_mps2),
+    """``n`` grasps of the ``avg-force`` ablation: the full method (``force_aware_grasps``) on maps
+    whose forces are all ``mean_force_n`` newtons, so that the least-energy draws
+    (``draws_per_grasp`` > 1) and the candidates ranked under many gravity directions
+    (``candidates`` > 1) are chosen with those forces."""
+    return force_aware_grasps(
+        model, bins, obj, n, gravity, seed, layer, optim_config, draws_per_grasp, candidates,
         prepare=lambda m: with_mean_force(m, mean_force_n),
-        draws_per_grasp=draws_per_grasp,
-    )
-    return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+    )  # fmt: skip

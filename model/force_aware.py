@@ -109,6 +109,15 @@ training-object grasps it raised the stable share from 62.5 to 80.0 % and the 1 
 to 48.8 %; 16 did no better (``benchmarks/results/draw_selection_trial``). 1 is the paper's
 single draw."""
 
+CANDIDATES_PER_GRASP = 3
+"""Candidates optimised per returned grasp of ``force-aware`` and ``avg-force``: the draws of least
+keypoint energy among each grasp's ``DRAWS_PER_GRASP`` (``candidate_draws``), optimised in one
+batch; the grasp keeps the optimised hand whose contacts hold best under gravity from many
+directions (``least_direction_energy``). 1 is the single least-energy draw, as shipped until
+2026-12-25. On 400 training-object rotations, 3 candidates ranked this way passed the distinction
+test 4.2 +- 1.5 points more often and held in 0.60 +- 0.08 more of the six directions than the first
+alone (``benchmarks/results/qp_ranking_trial``)."""
+
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
 give no keypoint."""
@@ -155,23 +164,54 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
     return keypoints_by_rule(obj, maps, force_keypoints(gravity_mps2))
 
 
+def least_energy_draws(kps: Iterable[Any], keep: int, tie_tol: float = 1e-9) -> list[int]:
+    """The indices of up to ``keep`` keypoint selections of least stability energy among ``kps``
+    (one per draw of the same grasp; None for a draw without keypoints, never chosen), least first.
+    The first is ``least_energy_draw``'s choice; the rest follow by energy, energies within
+    ``tie_tol`` of zero counting as zero and ties in draw order. ``kps`` is read in order and no
+    further than the ``keep``-th draw of energy <= ``tie_tol``, since no later draw can beat those
+    (energies are >= 0), so a lazy iterable is judged no further than needed. Empty when every
+    entry is None."""
+    if keep < 1:
+        raise ValueError(f"keep must be >= 1, got {keep}")
+    energy: dict[int, float] = {}
+    for i, kp in enumerate(kps):
+        if kp is None:
+            continue
+        energy[i] = float(kp.energy)
+        if sum(e <= tie_tol for e in energy.values()) >= keep:
+            break
+    if not energy:
+        return []
+    first = None
+    for i, e in energy.items():  # the first within tie_tol of the least
+        if first is None or e < energy[first] - tie_tol:
+            first = i
+    assert first is not None
+    rest = sorted(
+        (i for i in energy if i != first),
+        key=lambda i: (0.0 if energy[i] <= tie_tol else energy[i], i),
+    )
+    return [first, *rest][:keep]
+
+
 def least_energy_draw(kps: Iterable[Any], tie_tol: float = 1e-9) -> int:
     """The index of the keypoint selection of least stability energy among ``kps`` (one per draw
     of the same grasp; None for a draw without keypoints, never chosen); ties (within
     ``tie_tol``) go to the first. ``kps`` is read in order and no further than the first draw of
-    energy <= ``tie_tol``, since no later draw can beat it (energies are >= 0), so a lazy iterable
-    is judged no further than needed. Raises ``ValueError`` when every entry is None."""
-    best, best_e = None, np.inf
-    for i, kp in enumerate(kps):
-        if kp is None:
-            continue
-        if best is None or float(kp.energy) < best_e - tie_tol:
-            best, best_e = i, float(kp.energy)
-        if best_e <= tie_tol:
-            break
-    if best is None:
+    energy <= ``tie_tol`` (``least_energy_draws``). Raises ``ValueError`` when every entry is None."""
+    rows = least_energy_draws(kps, 1, tie_tol)
+    if not rows:
         raise ValueError("no draw has keypoints")
-    return best
+    return rows[0]
+
+
+def candidates_or_default(candidates: int | None) -> int:
+    """``candidates``, or ``CANDIDATES_PER_GRASP`` when None; ``ValueError`` below 1."""
+    k = CANDIDATES_PER_GRASP if candidates is None else int(candidates)
+    if k < 1:
+        raise ValueError(f"candidates must be >= 1, got {k}")
+    return k
 
 
 def draws_per_grasp_or_default(draws_per_grasp: int | None) -> int:
@@ -235,30 +275,19 @@ def draw_with_keypoints(
     the last round.
 
     ``draws_per_grasp`` K > 1: ``n K`` draws, and grasp ``i`` keeps the draw of least keypoint
-    stability energy among draws ``i K .. i K + K - 1`` (``least_energy_of_draws``: draws without
-    keypoints are passed over, a grasp with none in any of its K is drawn again as above); the rule
-    must give keypoints with an ``energy`` (the force rules)."""
+    stability energy among draws ``i K .. i K + K - 1`` (``candidate_draws`` with one candidate);
+    the rule must give keypoints with an ``energy`` (the force rules)."""
     if draws_per_grasp < 1:
         raise ValueError(f"draws_per_grasp must be >= 1, got {draws_per_grasp}")
+    if draws_per_grasp > 1:
+        maps, kps, _ = candidate_draws(
+            model, bins, obj, n, gravity_mps2, seed, rule, prepare, rounds, draws_per_grasp, 1
+        )
+        return maps, kps
 
     def draw(k: int, s: int) -> SampledMaps:
         m = sample_maps(model, bins, obj, k, gravity_mps2, s)
         return prepare(m) if prepare is not None else m
-
-    if draws_per_grasp > 1:
-        pool = draw(n * draws_per_grasp, seed)
-        rows, kps = least_energy_of_draws(pool, n, draws_per_grasp, obj, rule)
-        maps = select_draws(pool, [0 if r is None else r for r in rows])
-        empty = [i for i, r in enumerate(rows) if r is None]
-        if empty:  # one fresh draw each, with the redraw rounds below
-            new, new_kps = draw_with_keypoints(
-                model, bins, obj, len(empty), gravity_mps2, redraw_seed(seed, 1), rule, prepare,
-                rounds,
-            )  # fmt: skip
-            maps = _with_rows(maps, empty, new)
-            for i, kp in zip(empty, new_kps, strict=True):
-                kps[i] = kp
-        return maps, kps
 
     maps = draw(n, seed)
     kps = [rule(obj, maps, i) for i in range(n)]
@@ -276,15 +305,63 @@ def draw_with_keypoints(
     return maps, kps
 
 
-def least_energy_of_draws(
-    pool: SampledMaps, n: int, k: int, obj: GraspObject, rule: KeypointRule
-) -> tuple[list[int | None], list[Any]]:
-    """For each grasp ``i`` of ``n``, the draw among ``i k .. i k + k - 1`` of ``pool`` whose
-    keypoints by ``rule`` have the least energy (``least_energy_draw``, which stops at the first
-    draw that holds), and those keypoints. Both are None for a grasp with no keypoint in any of its
-    ``k`` draws. Returns ``(rows, keypoints)``, ``n`` each; rows index ``pool``."""
-    rows: list[int | None] = []
+def candidate_draws(
+    model: ForceAwareGenerator,
+    bins: ForceBins,
+    obj: GraspObject,
+    n: int,
+    gravity_mps2: np.ndarray,
+    seed: int,
+    rule: KeypointRule,
+    prepare: Callable[[SampledMaps], SampledMaps] | None = None,
+    rounds: int = REDRAW_ROUNDS,
+    draws_per_grasp: int = DRAWS_PER_GRASP,
+    candidates: int = 1,
+) -> tuple[SampledMaps, list[Any], list[int]]:
+    """Up to ``candidates`` draws per grasp for ``n`` grasps: ``n K`` draws (``K =
+    draws_per_grasp``, seed ``seed``), and for grasp ``i`` the ``candidates`` of least keypoint
+    stability energy among draws ``i K .. i K + K - 1`` (``least_energy_draws``; the first is the
+    least, fewer when fewer draws give keypoints). A grasp with no keypoint in any of its K draws
+    gets one fresh draw, with the redraw rounds of ``draw_with_keypoints``.
+
+    Returns ``(maps, keypoints, owner)``: the candidates' maps and keypoint selections, C rows,
+    grouped by grasp and least energy first within a group, and ``owner`` (C,) the grasp of each
+    row (0 .. n - 1, non-decreasing)."""
+    if draws_per_grasp < 1 or candidates < 1:
+        raise ValueError(
+            f"draws_per_grasp and candidates must be >= 1, got {draws_per_grasp}, {candidates}"
+        )
+    pool = sample_maps(model, bins, obj, n * draws_per_grasp, gravity_mps2, seed)
+    pool = prepare(pool) if prepare is not None else pool
+    ranked = ranked_draws(pool, n, draws_per_grasp, obj, rule, candidates)
+    rows: list[int] = []
     kps: list[Any] = []
+    owner: list[int] = []
+    for i, group in enumerate(ranked):
+        for r, kp in group or [(i * draws_per_grasp, None)]:  # an empty grasp: one row, redrawn
+            rows.append(r)
+            kps.append(kp)
+            owner.append(i)
+    maps = select_draws(pool, rows)
+    empty = [j for j, kp in enumerate(kps) if kp is None]
+    if empty:
+        new, new_kps = draw_with_keypoints(
+            model, bins, obj, len(empty), gravity_mps2, redraw_seed(seed, 1), rule, prepare, rounds
+        )
+        maps = _with_rows(maps, empty, new)
+        for j, kp in zip(empty, new_kps, strict=True):
+            kps[j] = kp
+    return maps, kps, owner
+
+
+def ranked_draws(
+    pool: SampledMaps, n: int, k: int, obj: GraspObject, rule: KeypointRule, keep: int = 1
+) -> list[list[tuple[int, Any]]]:
+    """For each grasp ``i`` of ``n``, up to ``keep`` draws among ``i k .. i k + k - 1`` of ``pool``
+    whose keypoints by ``rule`` have the least energy (``least_energy_draws``, which stops once
+    ``keep`` draws hold), least first, as ``(row of pool, keypoints)`` pairs; an empty list for a
+    grasp with no keypoint in any of its ``k`` draws."""
+    out: list[list[tuple[int, Any]]] = []
     for i in range(n):
         judged: list[Any] = []
 
@@ -293,15 +370,39 @@ def least_energy_of_draws(
                 judged.append(rule(obj, pool, d))
                 yield judged[-1]
 
-        try:
-            j = least_energy_draw(block())
-        except ValueError:  # no keypoint in any draw of this grasp
-            rows.append(None)
-            kps.append(None)
-            continue
-        rows.append(i * k + j)
-        kps.append(judged[j])
-    return rows, kps
+        out.append([(i * k + j, judged[j]) for j in least_energy_draws(block(), keep)])
+    return out
+
+
+def least_energy_of_draws(
+    pool: SampledMaps, n: int, k: int, obj: GraspObject, rule: KeypointRule
+) -> tuple[list[int | None], list[Any]]:
+    """For each grasp ``i`` of ``n``, the draw among ``i k .. i k + k - 1`` of ``pool`` whose
+    keypoints by ``rule`` have the least energy (``ranked_draws`` with ``keep`` 1), and those
+    keypoints. Both are None for a grasp with no keypoint in any of its ``k`` draws. Returns
+    ``(rows, keypoints)``, ``n`` each; rows index ``pool``."""
+    ranked = ranked_draws(pool, n, k, obj, rule)
+    rows: list[int | None] = [g[0][0] if g else None for g in ranked]
+    return rows, [g[0][1] if g else None for g in ranked]
+
+
+def least_direction_energy(
+    obj: GraspObject, hand: Any, owner: Sequence[int], directions: np.ndarray | None = None
+) -> tuple[list[int], np.ndarray]:
+    """For each grasp, the row of ``hand`` (a ``HandOutput`` of C candidates, ``owner`` (C,) their
+    grasps, non-decreasing) whose contacts hold best under gravity from many directions: the least
+    summed force-closure QP energy over ``directions`` (``optimize.assess.direction_energies``,
+    default ``ranking_directions()``), ties to the first. Returns the rows (one per grasp, in grasp
+    order) and every candidate's summed energy (C,), (m/s^2)^2."""
+    from forcegrasp.model.optimize.assess import direction_energies
+
+    total = direction_energies(obj, hand, directions).sum(axis=1)
+    own = np.asarray(owner, dtype=np.int64)
+    rows = []
+    for i in range(int(own.max()) + 1 if len(own) else 0):
+        cand = np.flatnonzero(own == i)
+        rows.append(int(cand[np.argmin(total[cand])]))
+    return rows, total
 
 
 def force_aware_grasps(
@@ -314,17 +415,33 @@ def force_aware_grasps(
     layer: Any = None,
     optim_config: Any = None,
     draws_per_grasp: int = 1,
+    candidates: int = 1,
+    prepare: Callable[[SampledMaps], SampledMaps] | None = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
     ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it). Empty draws are drawn again,
     and with ``draws_per_grasp`` K > 1 each grasp keeps the least-energy of K draws
-    (``draw_with_keypoints``)."""
+    (``draw_with_keypoints``). ``prepare`` changes the maps before keypoint selection (the
+    ``avg-force`` ablation's mean force).
+
+    ``candidates`` > 1 (with K > 1; ignored at K = 1): up to that many least-energy draws per grasp are optimised in
+    one batch (``candidate_draws``) and each grasp keeps the one whose final hand holds best under
+    many gravity directions (``least_direction_energy``); its summed QP energy is added to the
+    result's losses as ``direction_qp_energy``."""
     g_mps2 = gravity_from_direction(gravity)
-    maps, kps = draw_with_keypoints(
-        model, bins, obj, n, g_mps2, seed, force_keypoints(g_mps2),
-        draws_per_grasp=draws_per_grasp,
-    )  # fmt: skip
-    return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+    rule = force_keypoints(g_mps2)
+    if candidates <= 1 or draws_per_grasp <= 1:
+        maps, kps = draw_with_keypoints(
+            model, bins, obj, n, g_mps2, seed, rule, prepare, draws_per_grasp=draws_per_grasp
+        )
+        return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+    maps, kps, owner = candidate_draws(
+        model, bins, obj, n, g_mps2, seed, rule, prepare, REDRAW_ROUNDS, draws_per_grasp, candidates
+    )
+    res = optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+    rows, total = least_direction_energy(obj, res.hand, owner)
+    res.losses["direction_qp_energy"] = total
+    return select_draws(maps, rows), [kps[r] for r in rows], res.take(rows)
 
 
 def optimise_on_maps(

@@ -71,3 +71,19 @@ class HandOutput:
 
     def meshes(self) -> list[HandMesh]:
         return [self.mesh(b) for b in range(self.batch_size)]
+
+    def take(self, rows: list[int] | np.ndarray | torch.Tensor) -> HandOutput:
+        """The grasps ``rows`` of the batch, in that order (detached; faces and parts shared)."""
+        idx = torch.as_tensor(np.asarray(rows, dtype=np.int64))
+        return HandOutput(
+            vertices=self.vertices.detach()[idx],
+            joints=self.joints.detach()[idx],
+            global_orient=self.global_orient.detach()[idx],
+            hand_pose=self.hand_pose.detach()[idx],
+            betas=self.betas.detach()[idx],
+            transl=self.transl.detach()[idx],
+            faces=self.faces,
+            faces_sealed=self.faces_sealed,
+            parts=self.parts,
+            model=self.model,
+        )

@@ -73,10 +73,11 @@ class AvgForceMethod:
 
     name = "avg-force"
 
-    def __init__(self, draws_per_grasp: int | None = None) -> None:
-        from forcegrasp.model.force_aware import draws_per_grasp_or_default
+    def __init__(self, draws_per_grasp: int | None = None, candidates: int | None = None) -> None:
+        from forcegrasp.model.force_aware import candidates_or_default, draws_per_grasp_or_default
 
         self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
+        self.candidates = candidates_or_default(candidates) if self.draws_per_grasp > 1 else 1
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path
@@ -104,7 +105,7 @@ class AvgForceMethod:
 
         maps, kps, res = avg_force_grasps(
             self._model, self._bins, self._mean, obj, n, gravity, seed, layer=hand_layer(),
-            draws_per_grasp=self.draws_per_grasp,
+            draws_per_grasp=self.draws_per_grasp, candidates=self.candidates,
         )  # fmt: skip
         if progress is not None:
             progress(1.0)

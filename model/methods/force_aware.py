@@ -21,10 +21,11 @@ class ForceAwareMethod:
 
     name = "force-aware"
 
-    def __init__(self, draws_per_grasp: int | None = None) -> None:
-        from forcegrasp.model.force_aware import draws_per_grasp_or_default
+    def __init__(self, draws_per_grasp: int | None = None, candidates: int | None = None) -> None:
+        from forcegrasp.model.force_aware import candidates_or_default, draws_per_grasp_or_default
 
         self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
+        self.candidates = candidates_or_default(candidates) if self.draws_per_grasp > 1 else 1
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path
@@ -43,7 +44,7 @@ class ForceAwareMethod:
 
         maps, kps, res = force_aware_grasps(
             self._model, self._bins, obj, n, gravity, seed, layer=hand_layer(),
-            draws_per_grasp=self.draws_per_grasp,
+            draws_per_grasp=self.draws_per_grasp, candidates=self.candidates,
         )  # fmt: skip
         if progress is not None:
             progress(1.0)

@@ -78,7 +78,11 @@ def solve_contacts(
     g: np.ndarray,
     cfg: SynthConfig,
     inertia: float,
+    tol: float = 1e-8,
 ) -> tuple[ForceClosureResult, np.ndarray]:
+    """The force-closure QP (``force_closure_qp``) on the ``active`` (16,) bool parts of ``p``,
+    ``n`` (16, 3) and strengths ``s`` (16,), gravity ``g`` (3,) m/s^2, with ``cfg``'s friction, mass,
+    force bound and regularisation; returns the solution and the active parts' indices."""
     idx = np.flatnonzero(active)
     sol = force_closure_qp(
         p[idx],
@@ -90,8 +94,65 @@ def solve_contacts(
         inertia=inertia,
         max_force_n=cfg.max_part_force_n,
         force_reg=cfg.force_reg,
+        tol=tol,
     )
     return sol, idx
+
+
+RANKING_DIRECTIONS = 16
+"""Gravity directions of ``direction_energies`` by default (``ranking_directions``). On the 240
+training-object rotations of ``benchmarks/results/qp_ranking_trial`` that carry 32 directions, every
+second and every fourth of them ranked the candidates as well as all 32."""
+
+RANKING_QP_TOL = 1e-6
+"""osqp's tolerance in ``direction_energies``: about 1.8 ms a solve against 5 ms at 1e-8."""
+
+
+def ranking_directions(count: int = RANKING_DIRECTIONS) -> np.ndarray:
+    """(count, 3) float64 unit directions spread over the sphere (``grip.sphere_directions``),
+    turned by a fixed rotation (seed 0) so that none lies along an axis of the object's frame,
+    the frame the evaluation's six directions are taken in."""
+    from scipy.spatial.transform import Rotation
+
+    from forcegrasp.model.optimize.grip import sphere_directions
+
+    turn = Rotation.random(random_state=0).as_matrix()
+    return sphere_directions(count).double().numpy() @ turn.T
+
+
+def direction_energies(
+    obj: GraspObject,
+    hand: HandOutput,
+    directions: np.ndarray | None = None,
+    cfg: SynthConfig | None = None,
+    tol: float = RANKING_QP_TOL,
+) -> np.ndarray:
+    """(B, D) force-closure QP energies of the B grasps of ``hand`` under gravity along each of
+    ``directions`` (D, 3) unit, object frame (default ``ranking_directions()``), of magnitude
+    ``cfg.gravity_mps2``; (m/s^2)^2, 0 where the grasp's contacts can hold the object.
+
+    The contacts are those of ``assess_hands``: per part, the soft contact point and normal of the
+    object points nearest to it, for the parts within ``cfg.contact_dist_m`` of the surface, with
+    full strength. A grasp with no part in contact scores ``|g|^2`` in every direction (it holds
+    nothing). Inertia as in ``assess_hands`` (``0.4 m r^2`` over the object's points)."""
+    cfg = cfg or SynthConfig()
+    dirs = ranking_directions() if directions is None else np.asarray(directions, np.float64)
+    obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
+    obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
+    with torch.no_grad():
+        per_part, _ = L.part_distances(obj_pts, hand.vertices.detach().float(), hand.parts)
+        cp, cn, _, dmin = soft_part_contacts(per_part, obj_pts, obj_nrm)
+    radius = float(np.linalg.norm(obj.points, axis=1).max())
+    inertia = 0.4 * cfg.mass_kg * radius**2
+    ones = np.ones(NUM_PARTS)
+    out = np.zeros((hand.batch_size, len(dirs)))
+    for b in range(hand.batch_size):
+        act = dmin[b].numpy() < cfg.contact_dist_m
+        p, n = cp[b].double().numpy(), cn[b].double().numpy()
+        for j, axis in enumerate(dirs):
+            g = axis * cfg.gravity_mps2
+            out[b, j] = solve_contacts(p, n, ones, act, g, cfg, inertia, tol)[0].energy
+    return out
 
 
 def _maps(
@@ -126,18 +187,7 @@ def maps_from_hand(
 
     g = np.asarray(gravity, dtype=np.float64)
     g = g / np.linalg.norm(g)
-    sub = HandOutput(
-        vertices=hand.vertices[b : b + 1].detach(),
-        joints=hand.joints[b : b + 1].detach(),
-        global_orient=hand.global_orient[b : b + 1].detach(),
-        hand_pose=hand.hand_pose[b : b + 1].detach(),
-        betas=hand.betas[b : b + 1].detach(),
-        transl=hand.transl[b : b + 1].detach(),
-        faces=hand.faces,
-        faces_sealed=hand.faces_sealed,
-        parts=hand.parts,
-        model=hand.model,
-    )
+    sub = hand.take([b])
     rec = assess_hands(obj, sub, g, config or SynthConfig())[0]
     return ContactMaps(contact=rec["contact"], part=rec["part"], force=rec["force"])
 

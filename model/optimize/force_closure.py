@@ -136,6 +136,7 @@ def force_closure_qp(
     inertia: float | None = None,
     max_force_n: float = 20.0,
     force_reg: float = 1e-4,
+    tol: float = 1e-8,
 ) -> ForceClosureResult:
     """Solve the force-closure QP for one set of contacts.
 
@@ -151,6 +152,8 @@ def force_closure_qp(
             takes the max over all object points: pass it in to match).
         max_force_n: bound on each ``F~_i``, newtons.
         force_reg: Tikhonov weight lambda on ``F~`` (1/N^2 scaled into the energy's units).
+        tol: osqp's absolute and relative tolerance (1e-6 is about 3 times faster than the default
+            and enough to rank hands, ``assess.direction_energies``).
     """
     import osqp
     import scipy.sparse as sp
@@ -202,8 +205,8 @@ def force_closure_qp(
         lo,
         hi,
         verbose=False,
-        eps_abs=1e-8,
-        eps_rel=1e-8,
+        eps_abs=tol,
+        eps_rel=tol,
         max_iter=4000,
         polishing=False,
     )

@@ -81,6 +81,23 @@ class OptimResult:
     steps: dict[str, int] = field(default_factory=dict)
     init: dict[str, torch.Tensor] = field(default_factory=dict)
 
+    def take(self, rows: Sequence[int]) -> OptimResult:
+        """The grasps ``rows`` of this result, in that order: parameters, hand, per-grasp losses,
+        keypoints and stage-1 starts; ``history`` (batch means) and ``steps`` are kept whole."""
+        idx = torch.as_tensor(np.asarray(rows, dtype=np.int64))
+        return OptimResult(
+            global_orient=self.global_orient.detach()[idx],
+            hand_pose=self.hand_pose.detach()[idx],
+            betas=self.betas.detach()[idx],
+            transl=self.transl.detach()[idx],
+            hand=self.hand.take(idx),
+            losses={k: np.asarray(v)[idx.numpy()] for k, v in self.losses.items()},
+            keypoints=[self.keypoints[int(r)] for r in idx],
+            history=dict(self.history),
+            steps=dict(self.steps),
+            init={k: v.detach()[idx] for k, v in self.init.items()},
+        )
+
 
 def _get(obj: Any, *names: str) -> Any:
     for n in names:
