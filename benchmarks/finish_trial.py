@@ -85,43 +85,22 @@ AXES6 = np.vstack([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]]  # +x, -x, +y, -y
 
 
 def sphere32() -> np.ndarray:
-    """(32, 3) directions spread over the sphere (``grip.sphere_directions``), turned by a fixed
-    rotation (seed 0) so that none is tied to the object frame's axes."""
-    from scipy.spatial.transform import Rotation
+    """(32, 3) directions spread over the sphere, tied to no axis (``assess.ranking_directions``)."""
+    from forcegrasp.model.optimize.assess import ranking_directions
 
-    from forcegrasp.model.optimize.grip import sphere_directions
-
-    return sphere_directions(32).double().numpy() @ Rotation.random(random_state=0).as_matrix().T
+    return ranking_directions(32)
 
 
 def direction_qp(obj: Any, hand: Any, b: int, directions: np.ndarray = AXES6) -> list[float]:
-    """The force-closure QP energy of grasp ``b`` of ``hand`` (a ``HandOutput``) with its parts'
-    soft contacts within ``SynthConfig().contact_dist_m`` (as ``assess.assess_hands``), under
-    gravity along each of ``directions`` (D, 3) unit, object frame (|a|^2, m^2/s^4; 0: the
-    contacts can hold the 1 kg object). Default: the six axis directions."""
-    import torch
+    """The force-closure QP energy of grasp ``b`` of ``hand`` (a ``HandOutput``) under gravity
+    along each of ``directions`` (D, 3) unit, object frame (``assess.direction_energies`` at
+    osqp's default tolerance 1e-8, as the trial's rows were made; |a|^2, m^2/s^4; 0: the contacts
+    can hold the 1 kg object). Default: the six axis directions. (The trial's rows gave a grasp
+    with no part in contact inf; ``direction_energies`` gives it |g|^2, the worst a grasp can
+    score in any direction.)"""
+    from forcegrasp.model.optimize.assess import direction_energies
 
-    from forcegrasp.model.optimize import losses as L
-    from forcegrasp.model.optimize.assess import soft_part_contacts, solve_contacts
-    from forcegrasp.model.optimize.config import SynthConfig
-
-    cfg = SynthConfig()
-    pts = torch.as_tensor(obj.points, dtype=torch.float32)
-    nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
-    with torch.no_grad():
-        per_part, _ = L.part_distances(pts, hand.vertices[b : b + 1].float(), hand.parts)
-        cp, cn, _, dmin = soft_part_contacts(per_part, pts, nrm)
-    act = dmin[0].numpy() < cfg.contact_dist_m
-    if not act.any():
-        return [float("inf")] * len(directions)
-    radius = float(np.linalg.norm(obj.points, axis=1).max())
-    inertia = 0.4 * cfg.mass_kg * radius**2
-    p, n = cp[0].double().numpy(), cn[0].double().numpy()
-    out = []
-    for axis in directions:
-        sol, _ = solve_contacts(p, n, np.ones(len(p)), act, axis * cfg.gravity_mps2, cfg, inertia)
-        out.append(float(sol.energy))
-    return out
+    return direction_energies(obj, hand.take([b]), directions, tol=1e-8)[0].tolist()
 
 
 def six_direction_energy(kp: Any, obj: Any, gravity_mps2: np.ndarray) -> float:

@@ -110,13 +110,14 @@ to 48.8 %; 16 did no better (``benchmarks/results/draw_selection_trial``). 1 is 
 single draw."""
 
 CANDIDATES_PER_GRASP = 3
-"""Candidates optimised per returned grasp of ``force-aware`` and ``avg-force``: the draws of least
-keypoint energy among each grasp's ``DRAWS_PER_GRASP`` (``candidate_draws``), optimised in one
-batch; the grasp keeps the optimised hand whose contacts hold best under gravity from many
-directions (``least_direction_energy``). 1 is the single least-energy draw, as shipped until
-2026-12-25. On 400 training-object rotations, 3 candidates ranked this way passed the distinction
-test 4.2 +- 1.5 points more often and held in 0.60 +- 0.08 more of the six directions than the first
-alone (``benchmarks/results/qp_ranking_trial``)."""
+"""Candidates optimised per returned grasp by the ``-ranked`` variants (``force-aware-ranked``,
+``avg-force-ranked``): the draws of least keypoint energy among each grasp's ``DRAWS_PER_GRASP``
+(``candidate_draws``), optimised in one batch; the grasp keeps the optimised hand whose contacts
+hold best under gravity from many directions (``least_direction_energy``). ``force-aware`` itself
+optimises one (the least-energy draw). On 400 training-object rotations, 3 candidates ranked
+this way passed the distinction test 4.2 +- 1.5 points more often and held in 0.60 +- 0.08 more of
+the six directions than the first alone; 2 gave +2.5 +- 1.1 and +0.40 +- 0.06
+(``benchmarks/results/qp_ranking_trial``). They cost about 3 times the optimiser's time."""
 
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
@@ -206,9 +207,9 @@ def least_energy_draw(kps: Iterable[Any], tie_tol: float = 1e-9) -> int:
     return rows[0]
 
 
-def candidates_or_default(candidates: int | None) -> int:
-    """``candidates``, or ``CANDIDATES_PER_GRASP`` when None; ``ValueError`` below 1."""
-    k = CANDIDATES_PER_GRASP if candidates is None else int(candidates)
+def check_candidates(candidates: int) -> int:
+    """``candidates`` as an int; ``ValueError`` below 1."""
+    k = int(candidates)
     if k < 1:
         raise ValueError(f"candidates must be >= 1, got {k}")
     return k

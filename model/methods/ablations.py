@@ -69,15 +69,18 @@ class NoForceMethod:
 
 class AvgForceMethod:
     """The force-aware checkpoint with its forces replaced by the training mean contact force; the
-    same choice among ``draws_per_grasp`` draws as ``force-aware``, by the energy of those forces."""
+    same choice among ``draws_per_grasp`` draws as ``force-aware``, by the energy of those forces,
+    and with ``candidates`` > 1 the same ranking of optimised candidates (``avg-force-ranked``)."""
 
     name = "avg-force"
 
-    def __init__(self, draws_per_grasp: int | None = None, candidates: int | None = None) -> None:
-        from forcegrasp.model.force_aware import candidates_or_default, draws_per_grasp_or_default
+    def __init__(self, draws_per_grasp: int | None = None, candidates: int = 1) -> None:
+        from forcegrasp.model.force_aware import check_candidates, draws_per_grasp_or_default
 
         self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
-        self.candidates = candidates_or_default(candidates) if self.draws_per_grasp > 1 else 1
+        self.candidates = check_candidates(candidates) if self.draws_per_grasp > 1 else 1
+        if self.candidates > 1:
+            self.name = "avg-force-ranked"
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path

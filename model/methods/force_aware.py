@@ -17,15 +17,20 @@ from forcegrasp.model.objects.types import GraspObject
 class ForceAwareMethod:
     """The paper's method with the checkpoint of ``force_aware.checkpoint_path()``;
     ``draws_per_grasp`` generator draws per grasp, the one of least keypoint stability energy kept
-    (default ``force_aware.DRAWS_PER_GRASP``; 1: the paper's single draw)."""
+    (default ``force_aware.DRAWS_PER_GRASP``; 1: the paper's single draw). ``candidates`` > 1 (the
+    registry's ``force-aware-ranked``, ``force_aware.CANDIDATES_PER_GRASP``): that many
+    least-energy draws are optimised and the one whose contacts hold best under many gravity
+    directions is kept (``force_aware.force_aware_grasps``)."""
 
     name = "force-aware"
 
-    def __init__(self, draws_per_grasp: int | None = None, candidates: int | None = None) -> None:
-        from forcegrasp.model.force_aware import candidates_or_default, draws_per_grasp_or_default
+    def __init__(self, draws_per_grasp: int | None = None, candidates: int = 1) -> None:
+        from forcegrasp.model.force_aware import check_candidates, draws_per_grasp_or_default
 
         self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
-        self.candidates = candidates_or_default(candidates) if self.draws_per_grasp > 1 else 1
+        self.candidates = check_candidates(candidates) if self.draws_per_grasp > 1 else 1
+        if self.candidates > 1:
+            self.name = "force-aware-ranked"
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path

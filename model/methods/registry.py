@@ -9,7 +9,9 @@ exists (``register_force_aware``), and the ablation ``no-force`` when a no-force
 candidates ranked by the MuJoCo hold test (``methods.checked``), and as ``<name>-held``, the same
 ranking with the hold test under the request's gravity only. ``force-aware`` and ``avg-force``
 keep the least-energy of ``force_aware.DRAWS_PER_GRASP`` generator draws per grasp; their checked
-and held variants rank single draws (the candidates they were measured with).
+and held variants rank single draws (the candidates they were measured with), and their
+``-ranked`` variants optimise the ``force_aware.CANDIDATES_PER_GRASP`` least-energy draws and keep
+the one whose contacts hold best under many gravity directions (``ranked``).
 """
 
 from __future__ import annotations
@@ -123,11 +125,21 @@ def _reference(name: str) -> Callable[[], GraspMethod]:
     return lambda: ReferenceMethod(name)
 
 
+def ranked(method_class: type) -> Callable[[], GraspMethod]:
+    """The registry's factory of the ``-ranked`` variant of a generator method: its
+    ``force_aware.CANDIDATES_PER_GRASP`` least-energy draws per grasp optimised, the one that holds
+    best under many gravity directions kept (the force-closure QP, no simulator)."""
+    from forcegrasp.model.force_aware import CANDIDATES_PER_GRASP
+
+    return lambda: method_class(candidates=CANDIDATES_PER_GRASP)
+
+
 def register_force_aware() -> None:
-    """``force-aware``, ``force-aware-checked`` and ``force-aware-held`` are offered when a generator
-    checkpoint exists (shipped or configured)."""
+    """``force-aware``, ``force-aware-ranked``, ``force-aware-checked`` and ``force-aware-held`` are
+    offered when a generator checkpoint exists (shipped or configured)."""
     if checkpoint_exists():
         register_method("force-aware", ForceAwareMethod)
+        register_method("force-aware-ranked", ranked(ForceAwareMethod))
         register_method("force-aware-checked", checked(ForceAwareMethod, draws_per_grasp=1))
         register_method(
             "force-aware-held", checked(ForceAwareMethod, six_directions=False, draws_per_grasp=1)
@@ -140,6 +152,7 @@ def register_ablations() -> None:
     (``$FORCEGRASP_NO_FORCE_CHECKPOINT`` or the shipped ``no_force.pt``)."""
     if checkpoint_exists():
         register_method("avg-force", AvgForceMethod)
+        register_method("avg-force-ranked", ranked(AvgForceMethod))
         register_method("avg-force-checked", checked(AvgForceMethod, draws_per_grasp=1))
         register_method(
             "avg-force-held", checked(AvgForceMethod, six_directions=False, draws_per_grasp=1)

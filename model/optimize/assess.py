@@ -117,7 +117,8 @@ def ranking_directions(count: int = RANKING_DIRECTIONS) -> np.ndarray:
     from forcegrasp.model.optimize.grip import sphere_directions
 
     turn = Rotation.random(random_state=0).as_matrix()
-    return sphere_directions(count).double().numpy() @ turn.T
+    d = sphere_directions(count).double().numpy() @ turn.T
+    return d / np.linalg.norm(d, axis=1, keepdims=True)  # unit in float64, not float32
 
 
 def direction_energies(

@@ -1,0 +1,199 @@
+"""Candidates per grasp in the generator methods: the least-energy draws optimised together, and the
+grasp kept whose contacts hold best under many gravity directions (``force_aware.candidate_draws``,
+``least_direction_energy``, ``optimize.assess.direction_energies``)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+from generator_configs import TINY_GENERATOR
+
+from forcegrasp.model.force_aware import (
+    SampledMaps,
+    candidate_draws,
+    force_aware_grasps,
+    force_keypoints,
+    least_direction_energy,
+    least_energy_draw,
+    least_energy_draws,
+    sample_maps,
+)
+from forcegrasp.model.force_bins import ForceBins
+from forcegrasp.model.generator import ForceAwareGenerator
+from forcegrasp.model.methods.force_aware import ForceAwareMethod
+from forcegrasp.model.objects import load_object
+from forcegrasp.model.objects.primitives import make_shape
+from forcegrasp.model.optimize import OptimConfig
+from forcegrasp.model.optimize.assess import direction_energies, ranking_directions
+
+DOWN = np.array([0.0, 0.0, -9.81])
+
+
+@pytest.fixture(scope="module")
+def box():
+    return load_object(make_shape("box", extents=(0.05, 0.05, 0.08)), n_samples=512, seed=0)
+
+
+def kp(e: float, **kw: object) -> SimpleNamespace:
+    return SimpleNamespace(energy=e, parts=np.array([0]), **kw)
+
+
+def test_least_energy_draws_orders_by_energy_from_the_single_choice() -> None:
+    kps = [kp(3.0), None, kp(1.0), kp(2.0), kp(1.0)]
+    assert least_energy_draws(kps, 3) == [2, 4, 3]  # ties in draw order
+    assert least_energy_draws(kps, 1) == [least_energy_draw(kps)]
+    assert least_energy_draws(kps, 10) == [2, 4, 3, 0]  # fewer when fewer draws have keypoints
+    assert least_energy_draws([None, None], 2) == []
+    with pytest.raises(ValueError, match="keep"):
+        least_energy_draws(kps, 0)
+
+
+def test_least_energy_draws_reads_no_further_than_it_needs() -> None:
+    """Once ``keep`` draws hold (energy 0) no later draw can come before them: the rest of a lazy
+    iterable is never judged."""
+    read: list[int] = []
+
+    def lazy():
+        for i, e in enumerate([2.0, 0.0, 5.0, 0.0, 0.0, 0.0]):
+            read.append(i)
+            yield kp(e)
+
+    assert least_energy_draws(lazy(), 2) == [1, 3]
+    assert read == [0, 1, 2, 3]
+
+
+def test_the_ranked_variants_optimise_several_candidates(tiny_force_aware) -> None:
+    """``force-aware`` optimises one draw per grasp; ``force-aware-ranked`` and
+    ``avg-force-ranked`` optimise ``CANDIDATES_PER_GRASP`` and say so in their name."""
+    from forcegrasp.model.force_aware import CANDIDATES_PER_GRASP, check_candidates
+    from forcegrasp.model.methods.registry import _FACTORIES
+
+    assert _FACTORIES["force-aware"]().candidates == 1
+    for name in ("force-aware-ranked", "avg-force-ranked"):
+        m = _FACTORIES[name]()
+        assert m.candidates == CANDIDATES_PER_GRASP > 1 and m.name == name
+    assert ForceAwareMethod(draws_per_grasp=1, candidates=3).candidates == 1  # nothing to rank
+    with pytest.raises(ValueError, match="candidates"):
+        check_candidates(0)
+
+
+def test_candidate_draws_keeps_the_least_energy_draws_of_each_grasp(box) -> None:
+    torch.manual_seed(0)
+    model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
+    energies = {0: 5.0, 1: 1.0, 2: 4.0, 3: 0.0, 4: None, 5: None}  # grasp 1: one draw only
+
+    def rule(obj, maps, i):
+        e = energies[i]
+        return None if e is None else kp(e, draw=i)
+
+    maps, kps, owner = candidate_draws(model, bins, box, 2, DOWN, 5, rule, None, 3, 3, 2)
+    assert owner == [0, 0, 1]
+    assert [k.draw for k in kps] == [1, 2, 3]  # least energy first within each grasp
+    pool = sample_maps(model, bins, box, 6, DOWN, seed=5)
+    np.testing.assert_array_equal(maps.contact, pool.contact[[1, 2, 3]])
+    np.testing.assert_array_equal(maps.force, pool.force[[1, 2, 3]])
+    with pytest.raises(ValueError, match="candidates"):
+        candidate_draws(model, bins, box, 2, DOWN, 5, rule, None, 3, 3, 0)
+
+
+def test_direction_energies_are_the_weight_for_a_hand_that_touches_nothing(box, layer) -> None:
+    """A hand 1 m away has no part in contact: in every direction the object falls, |g|^2."""
+    with torch.no_grad():
+        far = layer(transl=torch.tensor([[1.0, 0.0, 0.0]]))
+    e = direction_energies(box, far, ranking_directions(4))
+    assert e.shape == (1, 4)
+    np.testing.assert_allclose(e, 9.81**2, rtol=1e-9)
+
+
+def test_ranking_directions_are_unit_spread_and_off_the_axes() -> None:
+    d = ranking_directions()
+    assert d.shape == (16, 3)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-6)
+    assert np.abs(d).max() < 0.999  # none along an axis of the object's frame
+    assert np.linalg.norm(d.mean(0)) < 0.1  # spread over the sphere, no side favoured
+    np.testing.assert_array_equal(d, ranking_directions())  # fixed: the same every call
+
+
+def test_least_direction_energy_takes_the_least_sum_per_grasp(box, layer) -> None:
+    """Rows by the least summed energy within each grasp's candidates: a hand that touches the box
+    beats one that touches nothing, and a grasp with one candidate keeps it."""
+    with torch.no_grad():
+        hands = layer(transl=torch.tensor([[1.0, 0, 0], [0, 0, 0], [1.0, 0, 0], [0, 0, 0.02]]))
+    dirs = ranking_directions(8)
+    rows, total = least_direction_energy(box, hands, [0, 0, 1, 1], dirs)
+    e = direction_energies(box, hands, dirs).sum(1)
+    np.testing.assert_allclose(total, e)
+    assert e[1] < e[0] and e[3] < e[2]  # the touching hands hold in some directions
+    assert rows == [1, 3]
+    rows, _ = least_direction_energy(box, hands, [0, 1, 1, 2], dirs)
+    assert rows == [0, 1, 3]
+
+
+def test_force_aware_grasps_with_candidates_keeps_the_best_held_candidate(box, layer) -> None:
+    """With 2 candidates per grasp the result has one grasp per request, each the candidate of
+    least summed direction energy among its own, with its maps, keypoints and hand."""
+    torch.manual_seed(0)
+    model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
+    cfg = OptimConfig(stage2_steps=20, stage3_steps=10, min_steps=5)
+    args = (model, bins, box, 2, np.array([0, 0, -1.0]), 3)
+    maps, kps, res = force_aware_grasps(
+        *args, layer=layer, optim_config=cfg, draws_per_grasp=4, candidates=2
+    )
+    assert maps.contact.shape == (2, 512) and len(kps) == 2 and res.hand.batch_size == 2
+    assert res.global_orient.shape == (2, 3) and len(res.keypoints) == 2
+    chosen = res.losses["direction_qp_energy"]
+    assert chosen.shape == (2,) and np.isfinite(chosen).all()
+    # the energy recorded is the chosen hand's own (the rows were taken together)
+    again = direction_energies(box, res.hand).sum(1)
+    np.testing.assert_allclose(chosen, again, rtol=1e-3, atol=1e-6)
+    # each kept candidate is one of its grasp's least-energy draws and the least held of them
+    from forcegrasp.model.force_aware import optimise_on_maps, select_draws
+
+    rule = force_keypoints(DOWN)
+    pool_maps, pool_kps, owner = candidate_draws(model, bins, box, 2, DOWN, 3, rule, None, 3, 4, 2)
+    pool_res = optimise_on_maps(box, pool_maps, pool_kps, 3, layer, cfg)
+    rows, total = least_direction_energy(box, pool_res.hand, owner)
+    np.testing.assert_array_equal(maps.contact, select_draws(pool_maps, rows).contact)
+    for i, r in enumerate(rows):
+        group = [j for j, o in enumerate(owner) if o == i]
+        assert total[r] == min(total[j] for j in group)
+        assert float(kps[i].energy) == float(pool_kps[r].energy)
+    torch.testing.assert_close(res.hand.vertices, pool_res.hand.vertices[rows])
+
+
+def test_one_candidate_is_the_single_least_energy_draw(box, layer) -> None:
+    """``candidates=1`` is the method as it was: the least-energy draw, optimised alone, with no
+    ranking energy."""
+    torch.manual_seed(0)
+    model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
+    cfg = OptimConfig(stage2_steps=10, stage3_steps=5, min_steps=3)
+    args = (model, bins, box, 2, np.array([0, 0, -1.0]), 3)
+    maps, kps, res = force_aware_grasps(
+        *args, layer=layer, optim_config=cfg, draws_per_grasp=4, candidates=1
+    )
+    assert "direction_qp_energy" not in res.losses
+    rule = force_keypoints(DOWN)
+    ranked, ranked_kps, _ = candidate_draws(model, bins, box, 2, DOWN, 3, rule, None, 3, 4, 1)
+    assert isinstance(ranked, SampledMaps)
+    np.testing.assert_array_equal(maps.contact, ranked.contact)
+    assert [float(k.energy) for k in kps] == [float(k.energy) for k in ranked_kps]
+
+
+def test_take_selects_rows_of_hand_and_result(box, layer) -> None:
+    from forcegrasp.model.optimize import optimize_grasp
+
+    n = len(box.points)
+    maps = [(np.full(n, 0.5 if i else 0.2), np.full(n, 1), np.ones(n)) for i in range(3)]
+    cfg = OptimConfig(stage2_steps=5, stage3_steps=3, min_steps=2)
+    res = optimize_grasp(box, maps, layer=layer, batch_size=3, seed=0, config=cfg)
+    sub = res.take([2, 0])
+    assert sub.hand.batch_size == 2
+    torch.testing.assert_close(sub.hand.vertices, res.hand.vertices[[2, 0]])
+    torch.testing.assert_close(sub.transl, res.transl[[2, 0]])
+    assert sub.keypoints == [res.keypoints[2], res.keypoints[0]]
+    for k, v in res.losses.items():
+        np.testing.assert_array_equal(sub.losses[k], np.asarray(v)[[2, 0]])
+    assert sub.hand.faces is res.hand.faces and sub.hand.model == res.hand.model
