@@ -213,6 +213,11 @@ def assess_hands(
         balance = squeeze_balance(obj, verts, sdf_v, g_t, normals=nrm_v)
         encl = enclosure(obj, verts, sdf_v, normals=nrm_v)
         encl_g = enclosure(obj, verts, sdf_v, g_t, normals=nrm_v)
+    dir_qp = (
+        direction_energies(obj, out, cfg=cfg).mean(axis=1)
+        if cfg.rank_directions > 0
+        else np.zeros(out.batch_size)
+    )
     recs = []
     for b in range(out.batch_size):
         d = dmin[b].numpy().astype(np.float64)
@@ -251,6 +256,7 @@ def assess_hands(
             + (cfg.rank_tray_penalty if tray else 0.0)
             + cfg.rank_enclosure * max(0.0, cfg.enclosure_margin - float(encl[b]))
             + cfg.rank_gravity_enclosure * max(0.0, cfg.enclosure_margin - float(encl_g[b]))
+            + cfg.rank_directions * float(dir_qp[b])
         )
         recs.append(
             {
@@ -274,6 +280,8 @@ def assess_hands(
                 "qp_parts": idx[sol.forces_n > 1e-6] if len(idx) else idx,
             }
         )
+        if cfg.rank_directions > 0:  # the mean over the ranking directions, (m/s^2)^2
+            recs[-1]["energies"]["direction_qp_energy"] = float(dir_qp[b])
         if maps:
             add_maps(obj, out.vertices[b], out.parts, recs[-1])
     return recs

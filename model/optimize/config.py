@@ -185,6 +185,10 @@ class SynthConfig:
             simulators push back on).
         rank_tray_penalty: added to the ranking score of a tray pose (palm centroid below the
             centre of mass, palm facing within 60 degrees of up).
+        rank_directions: added to the ranking score times the mean force-closure QP energy of
+            the final hand's contacts under gravity from ``assess.ranking_directions()`` (16
+            directions over the sphere; ``assess.direction_energies``), so that a candidate that
+            holds whichever way gravity turns ranks first. Off (0) by default.
         w_attract, w_pene, w_fc, w_palm_only, w_thumb, w_prior, w_self_pene: loss weights.
             ``w_fc`` (force-closure energy) and ``w_palm_only`` (the same energy without the palm)
             are 0 by default: measured on 16 grasps of training shapes (cylinder, 5x8x12 cm box,
@@ -264,6 +268,7 @@ class SynthConfig:
     rank_opposition_max_cos: float = 0.0
     rank_opposition_touch_m: float | None = None
     rank_tray_penalty: float = 3.0
+    rank_directions: float = 0.0
     w_attract: float = 1.0
     w_pene: float = 1.0
     w_fc: float = 0.0
