@@ -188,7 +188,9 @@ class SynthConfig:
         rank_directions: added to the ranking score times the mean force-closure QP energy of
             the final hand's contacts under gravity from ``assess.ranking_directions()`` (16
             directions over the sphere; ``assess.direction_energies``), so that a candidate that
-            holds whichever way gravity turns ranks first. Off (0) by default.
+            holds whichever way gravity turns ranks first. Off (0) by default: at 1 on 80 grasps
+            of training objects (``benchmarks/results/rank_directions_physics_trial``) it changed
+            16 choices, for the worse (stable at 1 s -3.8 +- 2.1, distinction -2.5 +- 1.8).
         w_attract, w_pene, w_fc, w_palm_only, w_thumb, w_prior, w_self_pene: loss weights.
             ``w_fc`` (force-closure energy) and ``w_palm_only`` (the same energy without the palm)
             are 0 by default: measured on 16 grasps of training shapes (cylinder, 5x8x12 cm box,
