@@ -80,10 +80,19 @@ def no_force_grasps(
     seed: int,
     layer: Any = None,
     optim_config: Any = None,
+    candidates: int = 1,
 ) -> tuple[SampledMaps, list[Any], Any]:
-    """``n`` grasps of the ``no-force`` ablation; ``model`` must have no force branch."""
+    """``n`` grasps of the ``no-force`` ablation; ``model`` must have no force branch. One draw per
+    grasp; with ``candidates`` > 1, that many draws per grasp are optimised and each grasp keeps
+    the one that holds best under many gravity directions, as ``force_aware_grasps`` ranks them
+    (the draws have no keypoint energy to order them by)."""
     if model.config.force_branch:
         raise ValueError("no-force needs a generator trained without the force branch")
+    if candidates > 1:
+        return force_aware_grasps(
+            model, bins, obj, n, gravity, seed, layer, optim_config, candidates, candidates,
+            rule=force_free_keypoints,
+        )  # fmt: skip
     g_mps2 = gravity_from_direction(gravity)
     maps, kps = draw_with_keypoints(model, bins, obj, n, g_mps2, seed, force_free_keypoints)
     return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)

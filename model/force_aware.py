@@ -172,14 +172,16 @@ def least_energy_draws(kps: Iterable[Any], keep: int, tie_tol: float = 1e-9) -> 
     ``tie_tol`` of zero counting as zero and ties in draw order. ``kps`` is read in order and no
     further than the ``keep``-th draw of energy <= ``tie_tol``, since no later draw can beat those
     (energies are >= 0), so a lazy iterable is judged no further than needed. Empty when every
-    entry is None."""
+    entry is None. A selection whose energy is NaN (the force-free rule computes none) counts as
+    0, so such draws are taken in draw order."""
     if keep < 1:
         raise ValueError(f"keep must be >= 1, got {keep}")
     energy: dict[int, float] = {}
     for i, kp in enumerate(kps):
         if kp is None:
             continue
-        energy[i] = float(kp.energy)
+        e = float(kp.energy)
+        energy[i] = 0.0 if np.isnan(e) else e
         if sum(e <= tie_tol for e in energy.values()) >= keep:
             break
     if not energy:
@@ -418,6 +420,7 @@ def force_aware_grasps(
     draws_per_grasp: int = 1,
     candidates: int = 1,
     prepare: Callable[[SampledMaps], SampledMaps] | None = None,
+    rule: KeypointRule | None = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
     ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it). Empty draws are drawn again,
@@ -425,12 +428,14 @@ def force_aware_grasps(
     (``draw_with_keypoints``). ``prepare`` changes the maps before keypoint selection (the
     ``avg-force`` ablation's mean force).
 
-    ``candidates`` > 1 (with K > 1; ignored at K = 1): up to that many least-energy draws per grasp are optimised in
-    one batch (``candidate_draws``) and each grasp keeps the one whose final hand holds best under
-    many gravity directions (``least_direction_energy``); its summed QP energy is added to the
-    result's losses as ``direction_qp_energy``."""
+    ``candidates`` > 1 (with K > 1; ignored at K = 1): up to that many least-energy draws per
+    grasp are optimised in one batch (``candidate_draws``) and each grasp keeps the one whose final
+    hand holds best under many gravity directions (``least_direction_energy``); its summed QP
+    energy is added to the result's losses as ``direction_qp_energy``. ``rule`` chooses the
+    keypoints (default ``force_keypoints``; the ``no-force`` ablation's has no energy, so its
+    candidates are its first draws with keypoints)."""
     g_mps2 = gravity_from_direction(gravity)
-    rule = force_keypoints(g_mps2)
+    rule = force_keypoints(g_mps2) if rule is None else rule
     if candidates <= 1 or draws_per_grasp <= 1:
         maps, kps = draw_with_keypoints(
             model, bins, obj, n, g_mps2, seed, rule, prepare, draws_per_grasp=draws_per_grasp

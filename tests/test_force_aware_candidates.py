@@ -197,3 +197,34 @@ def test_take_selects_rows_of_hand_and_result(box, layer) -> None:
     for k, v in res.losses.items():
         np.testing.assert_array_equal(sub.losses[k], np.asarray(v)[[2, 0]])
     assert sub.hand.faces is res.hand.faces and sub.hand.model == res.hand.model
+
+
+def test_draws_without_an_energy_are_taken_in_draw_order() -> None:
+    """The force-free rule computes no energy (NaN): its draws count as tied, in draw order."""
+    kps = [None, kp(float("nan")), kp(float("nan")), kp(float("nan"))]
+    assert least_energy_draws(kps, 2) == [1, 2]
+
+
+def test_no_force_ranked_optimises_its_first_draws_and_keeps_the_best_held(box, layer) -> None:
+    import dataclasses
+
+    from forcegrasp.model.ablations import force_free_keypoints, no_force_grasps
+    from forcegrasp.model.force_aware import optimise_on_maps
+    from forcegrasp.model.methods.registry import _FACTORIES
+
+    torch.manual_seed(0)
+    model = ForceAwareGenerator(dataclasses.replace(TINY_GENERATOR, force_branch=False)).eval()
+    bins = ForceBins()
+    cfg = OptimConfig(stage2_steps=10, stage3_steps=5, min_steps=3)
+    maps, kps, res = no_force_grasps(
+        model, bins, box, 2, np.array([0, 0, -1.0]), 3, layer, cfg, candidates=2
+    )
+    assert res.hand.batch_size == 2 and "direction_qp_energy" in res.losses
+    pool, pool_kps, owner = candidate_draws(
+        model, bins, box, 2, DOWN, 3, force_free_keypoints, None, 3, 2, 2
+    )
+    assert owner == [0, 0, 1, 1]  # both draws of each grasp, none pre-selected
+    pool_res = optimise_on_maps(box, pool, pool_kps, 3, layer, cfg)
+    rows, _ = least_direction_energy(box, pool_res.hand, owner)
+    np.testing.assert_array_equal(maps.contact, pool.contact[rows])
+    assert _FACTORIES["no-force-ranked"]().candidates > 1

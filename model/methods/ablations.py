@@ -34,9 +34,18 @@ def _grasps(maps: Any, kps: list[Any], res: Any, n: int, with_forces: bool) -> C
 
 
 class NoForceMethod:
-    """Generator without the force branch, keypoints without forces (``no_force_checkpoint_path``)."""
+    """Generator without the force branch, keypoints without forces (``no_force_checkpoint_path``);
+    ``candidates`` > 1 (``no-force-ranked``): that many draws per grasp optimised, the one that holds
+    best under many gravity directions kept."""
 
     name = "no-force"
+
+    def __init__(self, candidates: int = 1) -> None:
+        from forcegrasp.model.force_aware import check_candidates
+
+        self.candidates = check_candidates(candidates)
+        if self.candidates > 1:
+            self.name = "no-force-ranked"
 
     def load(self) -> None:
         from forcegrasp.model.ablations import no_force_checkpoint_path
@@ -60,8 +69,9 @@ class NoForceMethod:
         from forcegrasp.model.ablations import no_force_grasps
 
         maps, kps, res = no_force_grasps(
-            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer()
-        )
+            self._model, self._bins, obj, n, gravity, seed, layer=hand_layer(),
+            candidates=self.candidates,
+        )  # fmt: skip
         if progress is not None:
             progress(1.0)
         return _grasps(maps, kps, res, n, with_forces=False)

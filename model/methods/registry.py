@@ -11,7 +11,8 @@ ranking with the hold test under the request's gravity only. ``force-aware`` and
 keep the least-energy of ``force_aware.DRAWS_PER_GRASP`` generator draws per grasp; their checked
 and held variants rank single draws (the candidates they were measured with), and their
 ``-ranked`` variants optimise the ``force_aware.CANDIDATES_PER_GRASP`` least-energy draws and keep
-the one whose contacts hold best under many gravity directions (``ranked``).
+the one whose contacts hold best under many gravity directions (``ranked``); ``no-force-ranked``
+ranks as many draws, which have no energy to order them by.
 """
 
 from __future__ import annotations
@@ -159,6 +160,7 @@ def register_ablations() -> None:
         )
     if no_force_checkpoint_exists():
         register_method("no-force", NoForceMethod)
+        register_method("no-force-ranked", ranked(NoForceMethod))
         register_method("no-force-checked", checked(NoForceMethod))
         register_method("no-force-held", checked(NoForceMethod, six_directions=False))
 

@@ -218,7 +218,7 @@ def assess_hands(
         if cfg.rank_directions > 0
         else np.zeros(out.batch_size)
     )
-    recs = []
+    recs: list[dict[str, Any]] = []
     for b in range(out.batch_size):
         d = dmin[b].numpy().astype(np.float64)
         act = d < cfg.contact_dist_m
