@@ -8,6 +8,11 @@ initialisation and keypoint-guided optimisation (``forcegrasp.model.optimize.opt
 The network was trained with gravity along -z of the object frame, so the points are turned into a
 frame where the requested gravity is -z before they go in; the maps are per point, so they need no
 turning back.
+
+Departures, each measured (the README's "The learned generator: status"): each grasp keeps the
+least-energy of ``DRAWS_PER_GRASP`` draws (``draw_with_keypoints``); with ``candidates`` > 1 (the
+``-ranked`` methods) several of them are optimised and the final hand that holds best under many
+gravity directions is kept (``candidate_draws``, ``least_direction_energy``).
 """
 
 from __future__ import annotations
