@@ -71,6 +71,20 @@ def main(pattern: str) -> None:
     for name, rule in rules.items():
         print(line(name, [rule(g) for g in groups]))
         print("  " + paired(name, groups, rule))
+    # Added later: fewer candidates (the first 2), and fewer of the 32 directions (every 2nd or
+    # 4th), on the object rotations whose rows carry them.
+    print("\nfewer candidates or directions:")
+    more: dict[str, Rule] = {
+        "qp6-sum, 2 candidates": lambda g: min(g[:2], key=lambda r: (sum(r["qp6"]), r["cand"]))
+    }
+    with32 = [g for g in groups if all("qp32" in r for r in g)]
+    for step in (1, 2, 4):
+        for k in (2, 3):
+            more[f"qp32[::{step}] ({32 // step} directions), {k} candidates"] = (
+                lambda g, s=step, k=k: min(g[:k], key=lambda r: (sum(r["qp32"][::s]), r["cand"]))
+            )
+    for name, rule in more.items():
+        print("  " + paired(name, groups if name.startswith("qp6") else with32, rule))
 
 
 if __name__ == "__main__":
