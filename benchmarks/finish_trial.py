@@ -156,14 +156,16 @@ def main() -> int:
     ap.add_argument("--draws", type=int, default=1, help="draws per object rotation (see above)")
     ap.add_argument(
         "--select", nargs="+", default=["energy"],
-        choices=("energy", "six-tie", "six-sum", "opp-tie", "hl2", "hl3", "hl4", "all3"),
+        choices=("energy", "six-tie", "six-sum", "opp-tie", "hl2", "hl3", "hl4", "all3", "all8"),
         help="how the draw is chosen: least energy; ties broken by the six-direction energy; "
         "least energy plus six-direction energy; ties to the first draw whose keypoints oppose "
         "the thumb to a finger (keypoint_opposition); hlK: the K draws of least energy are all "
         "optimised and the first final hand (by energy) with pad opposition and no tray pose is "
         "kept (humanlike_choice); all3: the 3 least-energy draws are optimised and every one is "
         "scored, with its contacts' force-closure energy under the six axis directions and under 32 "
-        "directions over the sphere (direction_qp; a row per candidate, 'cand' its rank)",
+        "directions over the sphere (direction_qp; a row per candidate, 'cand' its rank); all8: "
+        "the same with all 8 draws (--draws 8); rows of both also carry 'qp16', the energies "
+        "under the -ranked methods' 16 directions as they solve them (assess.direction_energies)",
     )  # fmt: skip
     ap.add_argument(
         "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
@@ -203,6 +205,7 @@ def main() -> int:
     )
     from forcegrasp.model.hand import HandLayer
     from forcegrasp.model.optimize import OptimConfig
+    from forcegrasp.model.optimize.assess import direction_energies
     from forcegrasp.model.optimize.closing import ClosingConfig, close_hand
     from forcegrasp.model.optimize.optimizer import pose_argument
 
@@ -243,7 +246,7 @@ def main() -> int:
                     j = int(opposed[0]) if opposed else int(tied[0])
                 else:
                     j = int(np.argmin(e + np.array(six)))
-            many = sel.startswith("hl") or sel == "all3"
+            many = sel.startswith("hl") or sel.startswith("all")
             rows_k = energy_order(every)[: int(sel[-1])] if many else [j]
             m = select_draws(m, rows_k)
             kps = [
@@ -255,14 +258,15 @@ def main() -> int:
             res = optimise_on_maps(obj, m, kps, seed, layer, OptimConfig().with_(**kw))
             meshes, _ = hands_from_method_output(res.hand)
             pick = 0
-            if sel == "all3":
-                name_a = args.tag + f"{fv}-{fit}-d{args.draws}-all3"
+            if sel.startswith("all"):
+                name_a = args.tag + f"{fv}-{fit}-d{args.draws}-{sel}"
                 for c, (d, mesh) in enumerate(zip(rows_k, meshes, strict=True)):
                     row = {"variant": name_a, "sec": time.perf_counter() - t0, "cand": c,
                            "draw": d, "object": name, "rot": i,
                            "seed": args.seed, "kp_energy": every[d].energy,
                            "qp6": direction_qp(obj, res.hand, c),
-                           "qp32": direction_qp(obj, res.hand, c, dirs32)}  # fmt: skip
+                           "qp32": direction_qp(obj, res.hand, c, dirs32),
+                           "qp16": direction_energies(obj, res.hand.take([c]))[0].tolist()}  # fmt: skip
                     record(rows, row | score_row(mesh, obj))
                 continue
             if sel.startswith("hl"):
