@@ -6,7 +6,8 @@ with). From the repository root, with this folder on the path so that the worker
         --method ranked_candidates:force_aware_5 --rotations 20 --seed 0 --workers 2 --out DIR
 
 ``force_aware_5``: ``ForceAwareMethod(candidates=5)``, the count that
-``results/candidates_trial`` found best on training objects.
+``results/candidates_trial`` found best on training objects; ``avg_force_5`` and ``no_force_5``:
+the two ablations under the same rule.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-_LOADED: dict[int, Any] = {}
+_LOADED: dict[Any, Any] = {}
 
 
 def _method(candidates: int) -> Any:
@@ -31,3 +32,25 @@ def _method(candidates: int) -> Any:
 def force_aware_5(obj: Any, n: int, seed: int) -> Any:
     """``n`` grasps of ``obj`` (canonical frame, gravity -z), as the benchmark calls a method."""
     return _method(5).synthesize(obj, n, np.array([0.0, 0.0, -1.0]), seed, None).hand
+
+
+def _ablation(name: str, candidates: int) -> Any:
+    from forcegrasp.model.methods.ablations import AvgForceMethod, NoForceMethod
+
+    key = (name, candidates)
+    if key not in _LOADED:
+        cls = AvgForceMethod if name == "avg-force" else NoForceMethod
+        m = cls(candidates=candidates)
+        m.load()
+        _LOADED[key] = m
+    return _LOADED[key]
+
+
+def avg_force_5(obj: Any, n: int, seed: int) -> Any:
+    """``avg-force`` under the same rule with 5 candidates (``AvgForceMethod(candidates=5)``)."""
+    return _ablation("avg-force", 5).synthesize(obj, n, np.array([0.0, 0.0, -1.0]), seed, None).hand
+
+
+def no_force_5(obj: Any, n: int, seed: int) -> Any:
+    """``no-force`` under the same rule, its first 5 draws (``NoForceMethod(candidates=5)``)."""
+    return _ablation("no-force", 5).synthesize(obj, n, np.array([0.0, 0.0, -1.0]), seed, None).hand
