@@ -182,12 +182,14 @@ def least_energy_draws(kps: Iterable[Any], keep: int, tie_tol: float = 1e-9) -> 
     if keep < 1:
         raise ValueError(f"keep must be >= 1, got {keep}")
     energy: dict[int, float] = {}
+    held = 0  # draws so far of energy <= tie_tol
     for i, kp in enumerate(kps):
         if kp is None:
             continue
         e = float(kp.energy)
         energy[i] = 0.0 if np.isnan(e) else e
-        if sum(e <= tie_tol for e in energy.values()) >= keep:
+        held += energy[i] <= tie_tol
+        if held >= keep:
             break
     if not energy:
         return []

@@ -26,8 +26,8 @@ Every variable (defaults in brackets):
 - ``FORCEGRASP_METHODS`` [``all``]: comma-separated generation methods loaded at start (``all``:
   every registered one: ``force-aware`` (the default of a request that names none), its
   ablations ``avg-force`` and ``no-force``, the ``-ranked``, ``-checked`` and ``-held`` variants,
-  ``physics``, ``physics-checked``, ``heuristic-wrap``, ``palm-under``). A list without ``force-aware`` serves
-  only requests that name a method it holds.
+  ``physics``, ``physics-checked``, ``heuristic-wrap``, ``palm-under``). A list without
+  ``force-aware`` serves only requests that name a method it holds.
 - ``FORCEGRASP_MANO_PATH`` [unset]: a ``MANO_RIGHT.pkl`` (or smplx's ``.npz``) to serve grasps on
   instead of the embedded open hand (``forcegrasp serve --mano``); the answers name it (``"mano"``).
 - ``FORCEGRASP_TORCH_THREADS`` [1]: torch intra-op threads per process.

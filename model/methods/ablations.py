@@ -45,7 +45,7 @@ class NoForceMethod:
 
         self.candidates = check_candidates(candidates)
         if self.candidates > 1:
-            self.name = "no-force-ranked"
+            self.name = f"{type(self).name}-ranked"
 
     def load(self) -> None:
         from forcegrasp.model.ablations import no_force_checkpoint_path
@@ -90,7 +90,7 @@ class AvgForceMethod:
         self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
         self.candidates = check_candidates(candidates) if self.draws_per_grasp > 1 else 1
         if self.candidates > 1:
-            self.name = "avg-force-ranked"
+            self.name = f"{type(self).name}-ranked"
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path

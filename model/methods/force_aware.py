@@ -30,7 +30,7 @@ class ForceAwareMethod:
         self.draws_per_grasp = draws_per_grasp_or_default(draws_per_grasp)
         self.candidates = check_candidates(candidates) if self.draws_per_grasp > 1 else 1
         if self.candidates > 1:
-            self.name = "force-aware-ranked"
+            self.name = f"{type(self).name}-ranked"
 
     def load(self) -> None:
         from forcegrasp.model.force_aware import checkpoint_path

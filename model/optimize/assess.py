@@ -121,6 +121,13 @@ def ranking_directions(count: int = RANKING_DIRECTIONS) -> np.ndarray:
     return d / np.linalg.norm(d, axis=1, keepdims=True)  # unit in float64, not float32
 
 
+def object_inertia(obj: GraspObject, cfg: SynthConfig) -> float:
+    """The QP's scalar inertia of ``obj``, kg m^2: ``0.4 m r^2`` with ``r`` the largest distance of
+    its points from the origin (the centre of mass), ``m`` = ``cfg.mass_kg``."""
+    radius = float(np.linalg.norm(obj.points, axis=1).max())
+    return 0.4 * cfg.mass_kg * radius**2
+
+
 def direction_energies(
     obj: GraspObject,
     hand: HandOutput,
@@ -134,20 +141,33 @@ def direction_energies(
 
     The contacts are those of ``assess_hands``: per part, the soft contact point and normal of the
     object points nearest to it, for the parts within ``cfg.contact_dist_m`` of the surface, with
-    full strength. A grasp with no part in contact scores ``|g|^2`` in every direction (it holds
-    nothing). Inertia as in ``assess_hands`` (``0.4 m r^2`` over the object's points)."""
+    full strength (``contact_direction_energies``)."""
     cfg = cfg or SynthConfig()
-    dirs = ranking_directions() if directions is None else np.asarray(directions, np.float64)
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
     with torch.no_grad():
         per_part, _ = L.part_distances(obj_pts, hand.vertices.detach().float(), hand.parts)
         cp, cn, _, dmin = soft_part_contacts(per_part, obj_pts, obj_nrm)
-    radius = float(np.linalg.norm(obj.points, axis=1).max())
-    inertia = 0.4 * cfg.mass_kg * radius**2
+    return contact_direction_energies(cp, cn, dmin, object_inertia(obj, cfg), cfg, directions, tol)
+
+
+def contact_direction_energies(
+    cp: torch.Tensor,
+    cn: torch.Tensor,
+    dmin: torch.Tensor,
+    inertia: float,
+    cfg: SynthConfig,
+    directions: np.ndarray | None = None,
+    tol: float = RANKING_QP_TOL,
+) -> np.ndarray:
+    """``direction_energies`` from the soft part contacts of B grasps (``soft_part_contacts``:
+    points ``cp`` (B, 16, 3), normals ``cn`` (B, 16, 3), distances ``dmin`` (B, 16) m); the parts
+    within ``cfg.contact_dist_m`` take part. A grasp with no part in contact scores ``|g|^2`` in
+    every direction (it holds nothing). Returns (B, D)."""
+    dirs = ranking_directions() if directions is None else np.asarray(directions, np.float64)
     ones = np.ones(NUM_PARTS)
-    out = np.zeros((hand.batch_size, len(dirs)))
-    for b in range(hand.batch_size):
+    out = np.zeros((cp.shape[0], len(dirs)))
+    for b in range(cp.shape[0]):
         act = dmin[b].numpy() < cfg.contact_dist_m
         p, n = cp[b].double().numpy(), cn[b].double().numpy()
         for j, axis in enumerate(dirs):
@@ -201,8 +221,7 @@ def assess_hands(
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
     g = g_unit * cfg.gravity_mps2
-    radius = float(np.linalg.norm(obj.points, axis=1).max())
-    inertia = 0.4 * cfg.mass_kg * radius**2
+    inertia = object_inertia(obj, cfg)
     with torch.no_grad():
         verts = out.vertices.float()
         per_part, _ = L.part_distances(obj_pts, verts, out.parts)
@@ -213,8 +232,8 @@ def assess_hands(
         balance = squeeze_balance(obj, verts, sdf_v, g_t, normals=nrm_v)
         encl = enclosure(obj, verts, sdf_v, normals=nrm_v)
         encl_g = enclosure(obj, verts, sdf_v, g_t, normals=nrm_v)
-    dir_qp = (
-        direction_energies(obj, out, cfg=cfg).mean(axis=1)
+    dir_qp = (  # from the same contacts, not computed again
+        contact_direction_energies(cp, cn, dmin, inertia, cfg).mean(axis=1)
         if cfg.rank_directions > 0
         else np.zeros(out.batch_size)
     )

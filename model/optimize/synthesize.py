@@ -43,6 +43,7 @@ from forcegrasp.model.optimize import losses as L
 from forcegrasp.model.optimize.assess import (
     add_maps,
     assess_hands,
+    object_inertia,
     soft_part_contacts,
     solve_contacts,
 )
@@ -220,8 +221,7 @@ def optimise_candidates(
     finger_mask = G.opposition_masks(types)
     squeeze_from = int(round(cfg.squeeze_start * cfg.steps))
     g = g_unit * cfg.gravity_mps2
-    radius = float(np.linalg.norm(obj.points, axis=1).max())
-    inertia = 0.4 * cfg.mass_kg * radius**2
+    inertia = object_inertia(obj, cfg)
     opt = torch.optim.Adam(
         [
             {"params": [go], "lr": cfg.lr_rot},
