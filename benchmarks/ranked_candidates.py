@@ -1,6 +1,7 @@
-"""The ``-ranked`` rule at another number of candidates, for the HO3D benchmark, without changing
-the registered methods (``force_aware.CANDIDATES_PER_GRASP`` stays what their rows were measured
-with). From the repository root, with this folder on the path so that the workers find it:
+"""The ``-ranked`` rule at a given number of candidates, for the HO3D benchmark, independent of
+the registered methods' count (``force_aware.CANDIDATES_PER_GRASP``). The registered ``-ranked``
+rows of the README at 5 candidates were made this way, before 5 became that count. From the
+repository root, with this folder on the path so that the workers find it:
 
     PYTHONPATH=$PWD:$PWD/benchmarks forcegrasp benchmark ho3d \
         --method ranked_candidates:force_aware_5 --rotations 20 --seed 0 --workers 2 --out DIR

@@ -114,15 +114,17 @@ training-object grasps it raised the stable share from 62.5 to 80.0 % and the 1 
 to 48.8 %; 16 did no better (``benchmarks/results/draw_selection_trial``). 1 is the paper's
 single draw."""
 
-CANDIDATES_PER_GRASP = 3
+CANDIDATES_PER_GRASP = 5
 """Candidates optimised per returned grasp by the ``-ranked`` variants (``force-aware-ranked``,
 ``avg-force-ranked``): the draws of least keypoint energy among each grasp's ``DRAWS_PER_GRASP``
 (``candidate_draws``), optimised in one batch; the grasp keeps the optimised hand whose contacts
 hold best under gravity from many directions (``least_direction_energy``). ``force-aware`` itself
-optimises one (the least-energy draw). On 400 training-object rotations, 3 candidates ranked
-this way passed the distinction test 4.2 +- 1.5 points more often and held in 0.60 +- 0.08 more of
-the six directions than the first alone; 2 gave +2.5 +- 1.1 and +0.40 +- 0.06
-(``benchmarks/results/qp_ranking_trial``). They cost about 3 times the optimiser's time."""
+optimises one (the least-energy draw). The rule was chosen with 3 on 400 training-object rotations
+(distinction +4.2 +- 1.5 points against the first alone, ``benchmarks/results/qp_ranking_trial``).
+On 160 further training-object rotations with all 8 draws optimised, the gain levelled off at about
+5 (distinction +3.1 +- 2.2 with 3, +6.2 +- 2.6 with 5, +6.9 +- 3.0 with 8;
+``benchmarks/results/candidates_trial``), and 5 was named before it ran on HO3D (since the end of
+2026-12-25; 3 until then). Each candidate costs one optimisation."""
 
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
