@@ -129,3 +129,24 @@ def test_early_stop_ends_a_converged_stage(layer, cube, known):
     res = optimize_grasp(cube, known.maps, None, layer=layer, batch_size=1, config=cfg)
     assert 10 <= res.steps["stage2"] < 200
     assert len(res.history["stage2"]) == res.steps["stage2"]
+
+
+@pytest.mark.parametrize("margin_m", [0.0, 0.002])
+def test_penetration_sdf_matches_the_full_query_in_value_and_gradient(cube, margin_m):
+    """``sdf_for_penetration`` queries the grid with gradient only at deep vertices; the values and
+    the penetration term's gradient must be exactly those of ``obj.sdf`` at every vertex."""
+    g = torch.Generator().manual_seed(3)
+    pts = (torch.rand(4, 300, 3, generator=g) - 0.5) * 0.09  # a 9 cm box around the 6 cm cube
+    pts[2] += 0.2  # one grasp wholly outside: no deep vertex
+    full = pts.clone().requires_grad_(True)
+    part = pts.clone().requires_grad_(True)
+    ref = cube.sdf(full)
+    got = L.sdf_for_penetration(cube, part, margin_m)
+    assert torch.equal(got.detach(), ref.detach())
+    assert bool((ref < -margin_m).any()) and not bool((ref[2] < -margin_m).any())
+    L.sdf_penetration(ref, margin_m).sum().backward()
+    L.sdf_penetration(got, margin_m).sum().backward()
+    assert full.grad is not None and part.grad is not None
+    assert torch.equal(part.grad, full.grad) and float(full.grad.abs().sum()) > 0
+    plain = L.sdf_for_penetration(cube, pts, margin_m)  # no gradient asked: the plain query
+    assert torch.equal(plain, ref.detach())

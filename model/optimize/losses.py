@@ -5,6 +5,8 @@ Distances are metres on input. Each function returns one value per grasp, shape 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -219,6 +221,24 @@ def contact_from_distance(dist_m: torch.Tensor, scale_m: float = 0.001) -> torch
 def sdf_penetration(sdf_at_vertices: torch.Tensor, margin_m: float = 0.0) -> torch.Tensor:
     """Penetration of hand vertices into the object: sum of relu(-sdf - margin), (B, V) -> (B,) metres."""
     return torch.relu(-sdf_at_vertices - margin_m).sum(-1)
+
+
+def sdf_for_penetration(obj: Any, vertices: torch.Tensor, margin_m: float = 0.0) -> torch.Tensor:
+    """The object's SDF at hand vertices (B, V, 3) -> (B, V) metres, for :func:`sdf_penetration`.
+
+    The values are ``obj.sdf(vertices)``; the gradient flows only through the vertices deeper than
+    ``margin_m``, the only ones whose penetration term has a gradient. The grid is queried without
+    gradient at every vertex and again, with it, at those few, which saves most of the SDF's
+    backward pass. Use :meth:`obj.sdf` where the SDF's gradient outside the object is read.
+    """
+    if not vertices.requires_grad:
+        return obj.sdf(vertices)
+    with torch.no_grad():
+        sdf = obj.sdf(vertices)
+    deep = sdf < -margin_m
+    if bool(deep.any()):
+        sdf = sdf.index_put((deep,), obj.sdf(vertices[deep]))
+    return sdf
 
 
 def inside_hand_penetration(

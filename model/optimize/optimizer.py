@@ -340,7 +340,7 @@ def stage3_terms(
         nn = contact_vertex_index(obj_points, out, t, cfg)
     idx, nearest = nn
     contact = L.contact_loss_at(L.distances_to(obj_points, out.vertices, idx), t.contact)
-    sdf = obj.sdf(out.vertices)
+    sdf = L.sdf_for_penetration(obj, out.vertices, cfg.pene_sdf_margin_m)
     pene_sdf = L.sdf_penetration(sdf, cfg.pene_sdf_margin_m)
     if cfg.inside_test:
         normals = L.vertex_normals(out.vertices, out.faces)
@@ -444,7 +444,8 @@ def run_stage2(
         kp = keypoint_term(out, t)
         loss = cfg.kp_scale_per_m2 * kp
         if cfg.stage2_w_pene > 0:
-            pene = L.sdf_penetration(obj.sdf(out.vertices), cfg.pene_sdf_margin_m)
+            sdf = L.sdf_for_penetration(obj, out.vertices, cfg.pene_sdf_margin_m)
+            pene = L.sdf_penetration(sdf, cfg.pene_sdf_margin_m)
             loss = loss + cfg.stage2_w_pene * cfg.pene_scale_per_m * pene
         loss.sum().backward()
         opt.step()
