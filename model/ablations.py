@@ -26,16 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from forcegrasp.model.force_aware import (
-    SampledMaps,
-    draw_with_keypoints,
-    force_aware_grasps,
-    keypoints_by_rule,
-    optimise_on_maps,
-)
+from forcegrasp.model.force_aware import SampledMaps, force_aware_grasps, keypoints_by_rule
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
-from forcegrasp.model.gravity import gravity_from_direction
+from forcegrasp.model.methods.base import Progress
 from forcegrasp.model.objects.types import GraspObject
 
 NO_FORCE_CHECKPOINT_ENV = "FORCEGRASP_NO_FORCE_CHECKPOINT"
@@ -81,21 +75,18 @@ def no_force_grasps(
     layer: Any = None,
     optim_config: Any = None,
     candidates: int = 1,
+    progress: Progress | None = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """``n`` grasps of the ``no-force`` ablation; ``model`` must have no force branch. One draw per
     grasp; with ``candidates`` > 1, that many draws per grasp are optimised and each grasp keeps
     the one that holds best under many gravity directions, as ``force_aware_grasps`` ranks them
-    (the draws have no keypoint energy to order them by)."""
+    (the draws have no keypoint energy to order them by). ``progress`` as there."""
     if model.config.force_branch:
         raise ValueError("no-force needs a generator trained without the force branch")
-    if candidates > 1:
-        return force_aware_grasps(
-            model, bins, obj, n, gravity, seed, layer, optim_config, candidates, candidates,
-            rule=force_free_keypoints,
-        )  # fmt: skip
-    g_mps2 = gravity_from_direction(gravity)
-    maps, kps = draw_with_keypoints(model, bins, obj, n, g_mps2, seed, force_free_keypoints)
-    return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+    return force_aware_grasps(
+        model, bins, obj, n, gravity, seed, layer, optim_config, candidates, candidates,
+        rule=force_free_keypoints, progress=progress,
+    )  # fmt: skip
 
 
 def avg_force_grasps(
@@ -110,12 +101,13 @@ def avg_force_grasps(
     optim_config: Any = None,
     draws_per_grasp: int = 1,
     candidates: int = 1,
+    progress: Progress | None = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """``n`` grasps of the ``avg-force`` ablation: the full method (``force_aware_grasps``) on maps
     whose forces are all ``mean_force_n`` newtons, so that the least-energy draws
     (``draws_per_grasp`` > 1) and the candidates ranked under many gravity directions
-    (``candidates`` > 1) are chosen with those forces."""
+    (``candidates`` > 1) are chosen with those forces. ``progress`` as in ``force_aware_grasps``."""
     return force_aware_grasps(
         model, bins, obj, n, gravity, seed, layer, optim_config, draws_per_grasp, candidates,
-        prepare=lambda m: with_mean_force(m, mean_force_n),
+        prepare=lambda m: with_mean_force(m, mean_force_n), progress=progress,
     )  # fmt: skip

@@ -30,7 +30,7 @@ import torch
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
 from forcegrasp.model.gravity import gravity_from_direction
-from forcegrasp.model.methods.base import GenerationFailed
+from forcegrasp.model.methods.base import GenerationFailed, Progress, progress_span
 from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 from forcegrasp.model.objects.types import GraspObject
 
@@ -113,6 +113,13 @@ whose keypoints have the least stability energy (``draw_with_keypoints``). 8, as
 training-object grasps it raised the stable share from 62.5 to 80.0 % and the 1 s share from 33.8
 to 48.8 %; 16 did no better (``benchmarks/results/draw_selection_trial``). 1 is the paper's
 single draw."""
+
+PROGRESS_DRAWS = 0.2
+"""Share of ``force_aware_grasps``'s progress given to the draws and keypoint selections (about their
+share of the time at batch 16 on one thread; the optimiser takes most of the rest)."""
+
+PROGRESS_RANKING = 0.1
+"""Share of the progress of a ranked ``force_aware_grasps`` given to the QP under many directions."""
 
 CANDIDATES_PER_GRASP = 5
 """Candidates optimised per returned grasp by the ``-ranked`` variants (``force-aware-ranked``,
@@ -279,6 +286,7 @@ def draw_with_keypoints(
     prepare: Callable[[SampledMaps], SampledMaps] | None = None,
     rounds: int = REDRAW_ROUNDS,
     draws_per_grasp: int = 1,
+    progress: Progress | None = None,
 ) -> tuple[SampledMaps, list[Any]]:
     """``n`` grasps' maps (``sample_maps``, then ``prepare`` when given) and their keypoints by
     ``rule``. A grasp whose maps give no keypoint is drawn again (seed ``redraw_seed(seed, r)`` in
@@ -288,13 +296,15 @@ def draw_with_keypoints(
 
     ``draws_per_grasp`` K > 1: ``n K`` draws, and grasp ``i`` keeps the draw of least keypoint
     stability energy among draws ``i K .. i K + K - 1`` (``candidate_draws`` with one candidate);
-    the rule must give keypoints with an ``energy`` (the force rules)."""
+    the rule must give keypoints with an ``energy`` (the force rules). ``progress`` gets the share
+    of grasps whose keypoints are chosen."""
     if draws_per_grasp < 1:
         raise ValueError(f"draws_per_grasp must be >= 1, got {draws_per_grasp}")
     if draws_per_grasp > 1:
         maps, kps, _ = candidate_draws(
-            model, bins, obj, n, gravity_mps2, seed, rule, prepare, rounds, draws_per_grasp, 1
-        )
+            model, bins, obj, n, gravity_mps2, seed, rule, prepare, rounds, draws_per_grasp, 1,
+            progress=progress,
+        )  # fmt: skip
         return maps, kps
 
     def draw(k: int, s: int) -> SampledMaps:
@@ -302,7 +312,11 @@ def draw_with_keypoints(
         return prepare(m) if prepare is not None else m
 
     maps = draw(n, seed)
-    kps = [rule(obj, maps, i) for i in range(n)]
+    kps = []
+    for i in range(n):
+        kps.append(rule(obj, maps, i))
+        if progress is not None:
+            progress((i + 1) / n)
     for r in range(1, rounds + 1):
         empty = [i for i, kp in enumerate(kps) if kp is None]
         if not empty:
@@ -329,6 +343,7 @@ def candidate_draws(
     rounds: int = REDRAW_ROUNDS,
     draws_per_grasp: int = DRAWS_PER_GRASP,
     candidates: int = 1,
+    progress: Progress | None = None,
 ) -> tuple[SampledMaps, list[Any], list[int]]:
     """Up to ``candidates`` draws per grasp for ``n`` grasps: ``n K`` draws (``K =
     draws_per_grasp``, seed ``seed``), and for grasp ``i`` the ``candidates`` of least keypoint
@@ -338,14 +353,14 @@ def candidate_draws(
 
     Returns ``(maps, keypoints, owner)``: the candidates' maps and keypoint selections, C rows,
     grouped by grasp and least energy first within a group, and ``owner`` (C,) the grasp of each
-    row (0 .. n - 1, non-decreasing)."""
+    row (0 .. n - 1, non-decreasing). ``progress`` gets the share of grasps judged."""
     if draws_per_grasp < 1 or candidates < 1:
         raise ValueError(
             f"draws_per_grasp and candidates must be >= 1, got {draws_per_grasp}, {candidates}"
         )
     pool = sample_maps(model, bins, obj, n * draws_per_grasp, gravity_mps2, seed)
     pool = prepare(pool) if prepare is not None else pool
-    ranked = ranked_draws(pool, n, draws_per_grasp, obj, rule, candidates)
+    ranked = ranked_draws(pool, n, draws_per_grasp, obj, rule, candidates, progress)
     rows: list[int] = []
     kps: list[Any] = []
     owner: list[int] = []
@@ -367,12 +382,18 @@ def candidate_draws(
 
 
 def ranked_draws(
-    pool: SampledMaps, n: int, k: int, obj: GraspObject, rule: KeypointRule, keep: int = 1
+    pool: SampledMaps,
+    n: int,
+    k: int,
+    obj: GraspObject,
+    rule: KeypointRule,
+    keep: int = 1,
+    progress: Progress | None = None,
 ) -> list[list[tuple[int, Any]]]:
     """For each grasp ``i`` of ``n``, up to ``keep`` draws among ``i k .. i k + k - 1`` of ``pool``
     whose keypoints by ``rule`` have the least energy (``least_energy_draws``, which stops once
     ``keep`` draws hold), least first, as ``(row of pool, keypoints)`` pairs; an empty list for a
-    grasp with no keypoint in any of its ``k`` draws."""
+    grasp with no keypoint in any of its ``k`` draws. ``progress`` gets the share of grasps done."""
     out: list[list[tuple[int, Any]]] = []
     for i in range(n):
         judged: list[Any] = []
@@ -383,6 +404,8 @@ def ranked_draws(
                 yield judged[-1]
 
         out.append([(i * k + j, judged[j]) for j in least_energy_draws(block(), keep)])
+        if progress is not None:
+            progress((i + 1) / n)
     return out
 
 
@@ -399,7 +422,11 @@ def least_energy_of_draws(
 
 
 def least_direction_energy(
-    obj: GraspObject, hand: Any, owner: Sequence[int], directions: np.ndarray | None = None
+    obj: GraspObject,
+    hand: Any,
+    owner: Sequence[int],
+    directions: np.ndarray | None = None,
+    progress: Progress | None = None,
 ) -> tuple[list[int], np.ndarray]:
     """For each grasp, the row of ``hand`` (a ``HandOutput`` of C candidates, ``owner`` (C,) their
     grasps, non-decreasing) whose contacts hold best under gravity from many directions: the least
@@ -408,7 +435,7 @@ def least_direction_energy(
     order) and every candidate's summed energy (C,), (m/s^2)^2."""
     from forcegrasp.model.optimize.assess import direction_energies
 
-    total = direction_energies(obj, hand, directions).sum(axis=1)
+    total = direction_energies(obj, hand, directions, progress=progress).sum(axis=1)
     own = np.asarray(owner, dtype=np.int64)
     rows = []
     for i in range(int(own.max()) + 1 if len(own) else 0):
@@ -430,6 +457,7 @@ def force_aware_grasps(
     candidates: int = 1,
     prepare: Callable[[SampledMaps], SampledMaps] | None = None,
     rule: KeypointRule | None = None,
+    progress: Progress | None = None,
 ) -> tuple[SampledMaps, list[Any], Any]:
     """Maps, keypoint selections and the optimiser's result for ``n`` grasps (canonical frame);
     ``gravity`` (3,) a direction (any length: 9.81 m/s^2 along it). Empty draws are drawn again,
@@ -442,19 +470,30 @@ def force_aware_grasps(
     hand holds best under many gravity directions (``least_direction_energy``); its summed QP
     energy is added to the result's losses as ``direction_qp_energy``. ``rule`` chooses the
     keypoints (default ``force_keypoints``; the ``no-force`` ablation's has no energy, so its
-    candidates are its first draws with keypoints)."""
+    candidates are its first draws with keypoints).
+
+    ``progress`` is called with the share done as the work goes (the draws and keypoints take the
+    first ``PROGRESS_DRAWS``, the optimiser's steps most of the rest, the ranking the last
+    ``PROGRESS_RANKING``); an exception it raises stops the work (a cancelled job)."""
     g_mps2 = gravity_from_direction(gravity)
     rule = force_keypoints(g_mps2) if rule is None else rule
-    if candidates <= 1 or draws_per_grasp <= 1:
+    ranked = candidates > 1 and draws_per_grasp > 1
+    end_optimise = 1.0 - PROGRESS_RANKING if ranked else 1.0
+    on_draws = progress_span(progress, 0.0, PROGRESS_DRAWS)
+    on_optimise = progress_span(progress, PROGRESS_DRAWS, end_optimise)
+    if not ranked:
         maps, kps = draw_with_keypoints(
-            model, bins, obj, n, g_mps2, seed, rule, prepare, draws_per_grasp=draws_per_grasp
-        )
-        return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
+            model, bins, obj, n, g_mps2, seed, rule, prepare, draws_per_grasp=draws_per_grasp,
+            progress=on_draws,
+        )  # fmt: skip
+        return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config, on_optimise)
     maps, kps, owner = candidate_draws(
-        model, bins, obj, n, g_mps2, seed, rule, prepare, REDRAW_ROUNDS, draws_per_grasp, candidates
-    )
-    res = optimise_on_maps(obj, maps, kps, seed, layer, optim_config)
-    rows, total = least_direction_energy(obj, res.hand, owner)
+        model, bins, obj, n, g_mps2, seed, rule, prepare, REDRAW_ROUNDS, draws_per_grasp, candidates,
+        progress=on_draws,
+    )  # fmt: skip
+    res = optimise_on_maps(obj, maps, kps, seed, layer, optim_config, on_optimise)
+    on_ranking = progress_span(progress, end_optimise, 1.0)
+    rows, total = least_direction_energy(obj, res.hand, owner, progress=on_ranking)
     res.losses["direction_qp_energy"] = total
     return select_draws(maps, rows), [kps[r] for r in rows], res.take(rows)
 
@@ -466,6 +505,7 @@ def optimise_on_maps(
     seed: int,
     layer: Any = None,
     optim_config: Any = None,
+    progress: Progress | None = None,
 ) -> Any:
     """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp), with
     ``optimize.config.generator_optim_config()`` unless ``optim_config`` is given. Maps without
@@ -480,5 +520,6 @@ def optimise_on_maps(
     force = maps.force if maps.force is not None else np.zeros_like(maps.contact)
     per_grasp = [(maps.contact[i], maps.part[i], force[i]) for i in range(b)]
     return optimize_grasp(
-        obj, per_grasp, kps, layer=layer, batch_size=b, seed=seed, config=optim_config
-    )
+        obj, per_grasp, kps, layer=layer, batch_size=b, seed=seed, config=optim_config,
+        progress=progress,
+    )  # fmt: skip

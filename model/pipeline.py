@@ -35,6 +35,7 @@ from forcegrasp.model.methods.base import (
     MethodUnavailable,
     Progress,
     hand_layer,
+    progress_span,
     set_hand_layer,
 )
 from forcegrasp.model.methods.registry import (
@@ -266,12 +267,7 @@ def generate(
     t0 = time.perf_counter()
     m = get_method(method)
     g = canonical_gravity(obj, gravity)
-    syn_progress = progress
-    if progress is not None and score:
-
-        def syn_progress(f: float, p: Progress = progress) -> None:
-            p(0.9 * f)
-
+    syn_progress = progress_span(progress, 0.0, 0.9) if score else progress
     canon = m.synthesize(obj, n, g, seed, syn_progress)
     t_syn = time.perf_counter() - t0
     layer = hand_layer()

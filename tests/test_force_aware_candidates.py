@@ -12,6 +12,8 @@ import torch
 from generator_configs import TINY_GENERATOR
 
 from forcegrasp.model.force_aware import (
+    PROGRESS_DRAWS,
+    PROGRESS_RANKING,
     SampledMaps,
     candidate_draws,
     force_aware_grasps,
@@ -228,3 +230,51 @@ def test_no_force_ranked_optimises_its_first_draws_and_keeps_the_best_held(box, 
     rows, _ = least_direction_energy(box, pool_res.hand, owner)
     np.testing.assert_array_equal(maps.contact, pool.contact[rows])
     assert _FACTORIES["no-force-ranked"]().candidates > 1
+
+
+@pytest.mark.parametrize("candidates", [1, 2])
+def test_progress_rises_through_every_phase_and_ends_at_one(box, layer, candidates) -> None:
+    """``progress`` is called as the work goes: per grasp of the draws, per optimiser step and,
+    ranked, per candidate of the QP ranking; in [0, 1], never falling, ending at exactly 1. The
+    results are those of a run without it."""
+    torch.manual_seed(0)
+    model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
+    cfg = OptimConfig(stage2_steps=12, stage3_steps=8, min_steps=50)
+    args = (model, bins, box, 3, np.array([0, 0, -1.0]), 3)
+    kw = {"layer": layer, "optim_config": cfg, "draws_per_grasp": 4, "candidates": candidates}
+    seen: list[float] = []
+    _, _, res = force_aware_grasps(*args, **kw, progress=seen.append)
+    assert seen[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in seen)
+    assert all(b >= a for a, b in zip(seen, seen[1:], strict=False)), seen
+    draws = [f for f in seen if f <= PROGRESS_DRAWS]
+    assert len(draws) >= 3  # one per grasp
+    assert len(set(seen)) >= 3 + 12 + 8  # and one per optimiser step
+    if candidates > 1:  # the ranking reports its own share
+        assert sum(f > 1.0 - PROGRESS_RANKING for f in seen) >= 3
+    _, _, quiet = force_aware_grasps(*args, **kw)
+    torch.testing.assert_close(res.hand.vertices, quiet.hand.vertices, rtol=0, atol=0)
+
+
+def test_an_exception_from_progress_stops_the_work(box, layer) -> None:
+    """A cancelled job's callback raises: the optimiser stops at that step, no later one runs."""
+    torch.manual_seed(0)
+    model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
+    cfg = OptimConfig(stage2_steps=40, stage3_steps=40, min_steps=100)
+    calls: list[float] = []
+
+    class Cancelled(Exception):
+        pass
+
+    def cancel_midway(f: float) -> None:
+        calls.append(f)
+        if f > 0.5:
+            raise Cancelled
+
+    with pytest.raises(Cancelled):
+        force_aware_grasps(
+            model, bins, box, 2, np.array([0, 0, -1.0]), 3, layer=layer, optim_config=cfg,
+            draws_per_grasp=2, candidates=2, progress=cancel_midway,
+        )  # fmt: skip
+    assert (
+        calls[-1] > 0.5 and sum(f > 0.5 for f in calls) == 1 and calls[-1] < 1.0 - PROGRESS_RANKING
+    )

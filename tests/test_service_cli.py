@@ -24,6 +24,8 @@ def test_generate_writes_the_api_json_and_plys_in_metres(tmp_path: Path, capsys:
         "--method", "heuristic-wrap", "--out", str(out),
     ])  # fmt: skip
     assert rc == 0
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert "heuristic-wrap" in err and "100%" in err  # the progress bar, on stderr
     body = api.GenerateResponse.model_validate_json((out / "grasps.json").read_text())
     assert body.object.units_detected == "mm" and body.object.scale_applied == 0.001
     assert json.loads((out / "grasps.json").read_text())["units"] == "m"
@@ -55,3 +57,13 @@ def test_generate_refuses_bad_input(tmp_path: Path) -> None:
     bad.write_bytes(b"\0" * 80 + (1000).to_bytes(4, "little"))
     assert main(["generate", str(bad), "--method", "heuristic-wrap", "--out", str(tmp_path)]) == 1
     assert main(["generate", str(bad), "--n", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_generate_progress_bar_can_be_turned_off(tmp_path: Path, capsys: object) -> None:
+    path = tmp_path / "box.stl"
+    trimesh.creation.box(extents=(0.05, 0.05, 0.1)).export(path)
+    rc = main([
+        "generate", str(path), "--n", "1", "--method", "heuristic-wrap", "--no-progress",
+        "--out", str(tmp_path / "out"),
+    ])  # fmt: skip
+    assert rc == 0 and "%|" not in capsys.readouterr().err  # type: ignore[attr-defined]

@@ -1,8 +1,10 @@
-"""A queued physics generation reports progress as it goes and stops promptly when cancelled.
+"""A queued generation reports progress as it goes and stops promptly when cancelled, for the
+physics synthesizer and for the generator's ranked method (draws, keypoints, optimiser steps and
+the ranking all report).
 
 Real server, real worker process: the job's record is read over HTTP while it runs. Before this,
 progress jumped from 0 to 1 and the cancel was seen only in that last callback, so a cancelled
-physics job ran to its end. How promptly the worker stops is shown by a second job, which the
+job ran to its end (the generator methods until 2026-12-25). How promptly the worker stops is shown by a second job, which the
 single worker can start only once it has given up the first; the bound is generous (the shared test
 machine is slow), far below what the first job would take to finish.
 """
@@ -28,14 +30,15 @@ def _poll(c: httpx.Client, job_id: str) -> dict:
     return r.json()  # type: ignore[no-any-return]
 
 
-def test_physics_job_reports_progress_and_stops_promptly_on_cancel(tmp_path: Path) -> None:
-    env = {"FORCEGRASP_SYNC_MAX_N": "0", "FORCEGRASP_METHODS": "physics,heuristic-wrap"}
+@pytest.mark.parametrize("method", ["physics", "force-aware-ranked"])
+def test_a_job_reports_progress_and_stops_promptly_on_cancel(tmp_path: Path, method: str) -> None:
+    env = {"FORCEGRASP_SYNC_MAX_N": "0", "FORCEGRASP_METHODS": f"{method},heuristic-wrap"}
     srv = Server(tmp_path, workers=1, env=env)
     try:
         assert srv.wait_ready()["ready"] is True
         mesh = box_stl()
         with httpx.Client(base_url=srv.url, timeout=60) as c:
-            params = json.dumps({"n": 16, "method": "physics"})
+            params = json.dumps({"n": 16, "method": method})
             r = c.post("/v1/grasps", **mesh_files(mesh, "box.stl", params))
             assert r.status_code == 202, r.text[:300]
             a = r.json()["job_id"]

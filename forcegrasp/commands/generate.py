@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from forcegrasp.api import DEFAULT_METHOD
@@ -62,6 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="torch threads (default: the server's policy, FORCEGRASP_TORCH_THREADS or 1)",
     )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
 def _threads(requested: int | None) -> int:
@@ -76,6 +79,27 @@ def _threads(requested: int | None) -> int:
         return max(1, int(Settings.from_env().torch_threads))
     except Exception:  # another FORCEGRASP_* variable is invalid: the server would refuse it too
         return 1
+
+
+@contextmanager
+def progress_bar(label: str, off: bool = False) -> Iterator[Callable[[float], None] | None]:
+    """A percentage bar on stderr for the pipeline's ``progress`` callback (None when ``off``)."""
+    if off:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(total=100, desc=label, unit="%", file=sys.stderr, dynamic_ncols=True)
+
+    def progress(f: float) -> None:
+        done = int(round(100 * min(1.0, max(0.0, f))))
+        if done > bar.n:
+            bar.update(done - bar.n)
+
+    try:
+        yield progress
+    finally:
+        bar.close()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -132,15 +156,17 @@ def run(args: argparse.Namespace) -> int:
             f"{hand_name} hand...",
             file=sys.stderr,
         )
-        res = pipeline.generate(
-            obj,
-            params.n,
-            gravity=params.gravity,
-            seed=params.seed,
-            method=params.method,
-            return_maps=params.return_maps,
-            score=params.score,
-        )
+        with progress_bar(params.method, off=args.no_progress) as progress:
+            res = pipeline.generate(
+                obj,
+                params.n,
+                gravity=params.gravity,
+                seed=params.seed,
+                method=params.method,
+                return_maps=params.return_maps,
+                score=params.score,
+                progress=progress,
+            )
     except ApiError as e:
         print(f"forcegrasp generate: {e.code}: {e.message}", file=sys.stderr)
         return 1

@@ -70,10 +70,8 @@ class NoForceMethod:
 
         maps, kps, res = no_force_grasps(
             self._model, self._bins, obj, n, gravity, seed, layer=hand_layer(),
-            candidates=self.candidates,
+            candidates=self.candidates, progress=progress,
         )  # fmt: skip
-        if progress is not None:
-            progress(1.0)
         return _grasps(maps, kps, res, n, with_forces=False)
 
 
@@ -118,10 +116,8 @@ class AvgForceMethod:
 
         maps, kps, res = avg_force_grasps(
             self._model, self._bins, self._mean, obj, n, gravity, seed, layer=hand_layer(),
-            draws_per_grasp=self.draws_per_grasp, candidates=self.candidates,
+            draws_per_grasp=self.draws_per_grasp, candidates=self.candidates, progress=progress,
         )  # fmt: skip
-        if progress is not None:
-            progress(1.0)
         return _grasps(maps, kps, res, n, with_forces=True)
 
 

@@ -16,6 +16,19 @@ Progress = Callable[[float], None]
 """Called with the fraction of the work done, in [0, 1]."""
 
 
+def progress_span(progress: Progress | None, start: float, end: float) -> Progress | None:
+    """``progress`` for one part of the work: a share ``f`` of that part reports
+    ``start + (end - start) f`` (None when ``progress`` is None)."""
+    if progress is None:
+        return None
+    report = progress
+
+    def span(f: float) -> None:
+        report(start + (end - start) * f)
+
+    return span
+
+
 @dataclass
 class CanonicalGrasps:
     """What a method returns for one object, canonical frame.

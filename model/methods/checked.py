@@ -26,7 +26,13 @@ from typing import Any
 
 import numpy as np
 
-from forcegrasp.model.methods.base import CanonicalGrasps, GraspMethod, Progress, hand_layer
+from forcegrasp.model.methods.base import (
+    CanonicalGrasps,
+    GraspMethod,
+    Progress,
+    hand_layer,
+    progress_span,
+)
 from forcegrasp.model.objects.types import GraspObject
 
 # Generator candidates per returned grasp. Not tuned: 8 keeps a benchmark grasp at about the cost of
@@ -115,13 +121,7 @@ class CheckedMethod:
             raise ValueError("n must be >= 1")
         g = np.asarray(gravity, dtype=np.float64).reshape(3)
         g_unit = g / np.linalg.norm(g)
-        sub: Progress | None = None
-        if progress is not None:
-            report: Callable[[float], None] = progress
-
-            def sub(s: float) -> None:  # generation is most of the time: 80 % of the bar
-                report(0.8 * s)
-
+        sub = progress_span(progress, 0.0, 0.8)  # generation is most of the time: 80 % of the bar
         pool = self.base.synthesize(obj, n * self.candidates_per_grasp, g_unit, seed, sub)
         cfg = checked_config().with_(hold_check_six=self.six_directions)
         order, recs = checked_ranking(obj, pool.hand, g_unit, n, cfg)

@@ -49,10 +49,8 @@ class ForceAwareMethod:
 
         maps, kps, res = force_aware_grasps(
             self._model, self._bins, obj, n, gravity, seed, layer=hand_layer(),
-            draws_per_grasp=self.draws_per_grasp, candidates=self.candidates,
+            draws_per_grasp=self.draws_per_grasp, candidates=self.candidates, progress=progress,
         )  # fmt: skip
-        if progress is not None:
-            progress(1.0)
         return CanonicalGrasps(
             hand=res.hand,
             keypoint_parts=[np.asarray(k.parts) for k in kps],

@@ -4,6 +4,7 @@ penetration, and the contact / part / force maps.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -134,6 +135,7 @@ def direction_energies(
     directions: np.ndarray | None = None,
     cfg: SynthConfig | None = None,
     tol: float = RANKING_QP_TOL,
+    progress: Callable[[float], None] | None = None,
 ) -> np.ndarray:
     """(B, D) force-closure QP energies of the B grasps of ``hand`` under gravity along each of
     ``directions`` (D, 3) unit, object frame (default ``ranking_directions()``), of magnitude
@@ -141,14 +143,15 @@ def direction_energies(
 
     The contacts are those of ``assess_hands``: per part, the soft contact point and normal of the
     object points nearest to it, for the parts within ``cfg.contact_dist_m`` of the surface, with
-    full strength (``contact_direction_energies``)."""
+    full strength (``contact_direction_energies``). ``progress`` gets the share of grasps done."""
     cfg = cfg or SynthConfig()
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
     with torch.no_grad():
         per_part, _ = L.part_distances(obj_pts, hand.vertices.detach().float(), hand.parts)
         cp, cn, _, dmin = soft_part_contacts(per_part, obj_pts, obj_nrm)
-    return contact_direction_energies(cp, cn, dmin, object_inertia(obj, cfg), cfg, directions, tol)
+    inertia = object_inertia(obj, cfg)
+    return contact_direction_energies(cp, cn, dmin, inertia, cfg, directions, tol, progress)
 
 
 def contact_direction_energies(
@@ -159,6 +162,7 @@ def contact_direction_energies(
     cfg: SynthConfig,
     directions: np.ndarray | None = None,
     tol: float = RANKING_QP_TOL,
+    progress: Callable[[float], None] | None = None,
 ) -> np.ndarray:
     """``direction_energies`` from the soft part contacts of B grasps (``soft_part_contacts``:
     points ``cp`` (B, 16, 3), normals ``cn`` (B, 16, 3), distances ``dmin`` (B, 16) m); the parts
@@ -173,6 +177,8 @@ def contact_direction_energies(
         for j, axis in enumerate(dirs):
             g = axis * cfg.gravity_mps2
             out[b, j] = solve_contacts(p, n, ones, act, g, cfg, inertia, tol)[0].energy
+        if progress is not None:
+            progress((b + 1) / cp.shape[0])
     return out
 
 

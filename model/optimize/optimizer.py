@@ -15,7 +15,7 @@ the hand vertices (``obj.sdf``: hand inside object), and the hand-inside test at
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -418,12 +418,13 @@ def run_stage2(
     pose0: torch.Tensor,
     cfg: OptimConfig,
     limits: tuple[torch.Tensor, torch.Tensor],
+    on_step: Callable[[int], None] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[float]]:
     """Stage 2: Adam on global pose and finger pose to the keypoints, from (B, 3), (B, 3), (B, 45).
 
     With ``cfg.stage2_w_pene`` > 0 the hand's penetration of the object (the SDF half of L_pene) is
-    added to the keypoint term. Returns the final global_orient, transl, hand_pose and the mean loss
-    per step.
+    added to the keypoint term. ``on_step`` gets the number of steps done after each step. Returns
+    the final global_orient, transl, hand_pose and the mean loss per step.
     """
     lo, hi = limits
     go = go0.clone().requires_grad_(True)
@@ -452,6 +453,8 @@ def run_stage2(
         with torch.no_grad():
             pose.copy_(torch.minimum(torch.maximum(pose, lo), hi))
         history.append(float(loss.detach().mean()))
+        if on_step is not None:
+            on_step(len(history))
         if stop.push(history[-1]):
             break
     return go.detach(), tr.detach(), pose.detach(), history
@@ -489,6 +492,7 @@ def optimize_grasp(
     batch_size: int = 1,
     seed: int = 0,
     config: OptimConfig | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> OptimResult:
     """Fit B hands to target maps on ``obj`` (the paper's two-stage initialisation + optimisation).
 
@@ -502,6 +506,9 @@ def optimize_grasp(
         batch_size: B, grasps optimised together.
         seed: seeds the perturbation of repeated starts; the result is deterministic for a seed.
         config: iteration counts, learning rates and weights (default: the paper's).
+        progress: called after every Adam step with the share of the steps done (of
+            ``stage2_steps + stage3_steps``; a stage that stops early skips ahead), and with 1.0 at
+            the end. An exception it raises stops the optimisation (a cancelled job).
 
     Returns:
         :class:`OptimResult`.
@@ -531,8 +538,16 @@ def optimize_grasp(
     history: dict[str, list[float]] = {"stage2": [], "stage3": []}
     steps: dict[str, int] = {"stage1": 1}
 
+    total_steps = max(1, cfg.stage2_steps + cfg.stage3_steps)
+
+    def report(done: int) -> None:
+        if progress is not None:
+            progress(min(1.0, done / total_steps))
+
     # Stage 2: global pose + finger pose to the keypoints.
-    go, tr, pose, history["stage2"] = run_stage2(obj, layer, t2, go_s, tr_s, pose_s, cfg, (lo, hi))
+    go, tr, pose, history["stage2"] = run_stage2(
+        obj, layer, t2, go_s, tr_s, pose_s, cfg, (lo, hi), on_step=report
+    )
     steps["stage2"] = len(history["stage2"])
     if starts > 1:
         best = best_start(obj, layer, t2, go, tr, pose, cfg, starts)  # (B,) in [0, starts)
@@ -560,6 +575,7 @@ def optimize_grasp(
         with torch.no_grad():
             pose.copy_(torch.minimum(torch.maximum(pose, lo), hi))
         n3 += 1
+        report(cfg.stage2_steps + n3)
         history["stage3"].append(float(total.detach().mean()))
         if stop.push(history["stage3"][-1]):
             break
@@ -571,6 +587,7 @@ def optimize_grasp(
         total = weighted_total(terms, cfg)
     losses = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in terms.items()}
     losses["total"] = total.detach().cpu().numpy().astype(np.float64)
+    report(total_steps)
     return OptimResult(
         global_orient=go.detach().clone(),
         hand_pose=pose.detach().clone(),
