@@ -118,6 +118,11 @@ PROGRESS_DRAWS = 0.2
 """Share of ``force_aware_grasps``'s progress given to the draws and keypoint selections (about their
 share of the time at batch 16 on one thread; the optimiser takes most of the rest)."""
 
+RANKING_MAX_DEPTH_MM = 5.0
+"""The ``-ranked`` rule puts a candidate this deep in the object (deepest hand vertex, exact
+distance) after the shallower ones of its grasp: the distinction test's depth limit (5 mm), also
+the checked ranking's (``SynthConfig.hold_check_max_depth_mm``). Since the end of 2026-12-25."""
+
 PROGRESS_RANKING = 0.1
 """Share of the progress of a ranked ``force_aware_grasps`` given to the QP under many directions."""
 
@@ -427,21 +432,30 @@ def least_direction_energy(
     owner: Sequence[int],
     directions: np.ndarray | None = None,
     progress: Progress | None = None,
-) -> tuple[list[int], np.ndarray]:
+) -> tuple[list[int], np.ndarray, np.ndarray]:
     """For each grasp, the row of ``hand`` (a ``HandOutput`` of C candidates, ``owner`` (C,) their
     grasps, non-decreasing) whose contacts hold best under gravity from many directions: the least
     summed force-closure QP energy over ``directions`` (``optimize.assess.direction_energies``,
-    default ``ranking_directions()``), ties to the first. Returns the rows (one per grasp, in grasp
-    order) and every candidate's summed energy (C,), (m/s^2)^2."""
+    default ``ranking_directions()``), ties to the first. A candidate whose deepest hand vertex
+    lies ``RANKING_MAX_DEPTH_MM`` or more inside the object (exact distance) comes after every
+    shallower one of its grasp: a hand sunk into the object touches it all round and so holds
+    in the QP, but it fails the distinction test's depth limit. Returns the rows (one per grasp,
+    in grasp order), every candidate's summed energy (C,), (m/s^2)^2, and its depth (C,), mm."""
+    from forcegrasp.model.objects.sdf import exact_sdf
     from forcegrasp.model.optimize.assess import direction_energies
 
     total = direction_energies(obj, hand, directions, progress=progress).sum(axis=1)
+    verts = hand.vertices.detach().double().cpu().numpy()
+    depth_mm = (
+        np.maximum(0.0, -exact_sdf(obj, verts).min(axis=-1)) * 1000.0 if len(verts) else np.zeros(0)
+    )
     own = np.asarray(owner, dtype=np.int64)
     rows = []
     for i in range(int(own.max()) + 1 if len(own) else 0):
         cand = np.flatnonzero(own == i)
-        rows.append(int(cand[np.argmin(total[cand])]))
-    return rows, total
+        deep = depth_mm[cand] >= RANKING_MAX_DEPTH_MM
+        rows.append(int(cand[np.lexsort((total[cand], deep))[0]]))
+    return rows, total, depth_mm
 
 
 def force_aware_grasps(
@@ -467,8 +481,9 @@ def force_aware_grasps(
 
     ``candidates`` > 1 (with K > 1; ignored at K = 1): up to that many least-energy draws per
     grasp are optimised in one batch (``candidate_draws``) and each grasp keeps the one whose final
-    hand holds best under many gravity directions (``least_direction_energy``); its summed QP
-    energy is added to the result's losses as ``direction_qp_energy``. ``rule`` chooses the
+    hand holds best under many gravity directions, shallower than ``RANKING_MAX_DEPTH_MM`` first
+    (``least_direction_energy``); its summed QP energy and its depth are added to the result's
+    losses as ``direction_qp_energy`` and ``ranking_depth_mm``. ``rule`` chooses the
     keypoints (default ``force_keypoints``; the ``no-force`` ablation's has no energy, so its
     candidates are its first draws with keypoints).
 
@@ -493,8 +508,9 @@ def force_aware_grasps(
     )  # fmt: skip
     res = optimise_on_maps(obj, maps, kps, seed, layer, optim_config, on_optimise)
     on_ranking = progress_span(progress, end_optimise, 1.0)
-    rows, total = least_direction_energy(obj, res.hand, owner, progress=on_ranking)
+    rows, total, depth_mm = least_direction_energy(obj, res.hand, owner, progress=on_ranking)
     res.losses["direction_qp_energy"] = total
+    res.losses["ranking_depth_mm"] = depth_mm
     return select_draws(maps, rows), [kps[r] for r in rows], res.take(rows)
 
 

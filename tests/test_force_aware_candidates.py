@@ -14,6 +14,7 @@ from generator_configs import TINY_GENERATOR
 from forcegrasp.model.force_aware import (
     PROGRESS_DRAWS,
     PROGRESS_RANKING,
+    RANKING_MAX_DEPTH_MM,
     SampledMaps,
     candidate_draws,
     force_aware_grasps,
@@ -122,21 +123,37 @@ def test_ranking_directions_are_unit_spread_and_off_the_axes() -> None:
 def test_least_direction_energy_takes_the_least_sum_per_grasp(box, layer) -> None:
     """Rows by the least summed energy within each grasp's candidates: a hand that touches the box
     beats one that touches nothing, and a grasp with one candidate keeps it."""
-    with torch.no_grad():
-        hands = layer(transl=torch.tensor([[1.0, 0, 0], [0, 0, 0], [1.0, 0, 0], [0, 0, 0.02]]))
+    with torch.no_grad():  # the touching hands rest against the box's bottom and side, < 2 mm in
+        hands = layer(transl=torch.tensor([[1.0, 0, 0], [0, 0, -0.07], [1.0, 0, 0], [0, 0.05, 0]]))
     dirs = ranking_directions(8)
-    rows, total = least_direction_energy(box, hands, [0, 0, 1, 1], dirs)
+    rows, total, depth = least_direction_energy(box, hands, [0, 0, 1, 1], dirs)
     e = direction_energies(box, hands, dirs).sum(1)
+    assert depth.shape == (4,) and (depth < RANKING_MAX_DEPTH_MM).all()
     np.testing.assert_allclose(total, e)
     assert e[1] < e[0] and e[3] < e[2]  # the touching hands hold in some directions
     assert rows == [1, 3]
-    rows, _ = least_direction_energy(box, hands, [0, 1, 1, 2], dirs)
+    rows, _, _ = least_direction_energy(box, hands, [0, 1, 1, 2], dirs)
     assert rows == [0, 1, 3]
+
+
+def test_a_hand_sunk_into_the_object_ranks_after_a_shallow_one(box, layer) -> None:
+    """A hand pushed into the box touches it all round and holds in the QP, but it is deeper than
+    the distinction test allows: the shallow candidate of its grasp comes first, and the deep one
+    is kept only where no shallow one exists."""
+    with torch.no_grad():
+        hands = layer(transl=torch.tensor([[0, 0, -0.07], [0, 0, -0.06], [0, 0, -0.06]]))
+    dirs = ranking_directions(8)
+    _, total, depth = least_direction_energy(box, hands, [0, 1, 2], dirs)
+    assert depth[0] < RANKING_MAX_DEPTH_MM <= depth[1]
+    assert total[1] < total[0]  # the sunk hand holds better in the QP
+    rows, _, _ = least_direction_energy(box, hands, [0, 0, 1], dirs)
+    assert rows == [0, 2]
 
 
 def test_force_aware_grasps_with_candidates_keeps_the_best_held_candidate(box, layer) -> None:
     """With 2 candidates per grasp the result has one grasp per request, each the candidate of
-    least summed direction energy among its own, with its maps, keypoints and hand."""
+    least summed direction energy among its own (among the shallow ones where there are any), with
+    its maps, keypoints and hand."""
     torch.manual_seed(0)
     model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
     cfg = OptimConfig(stage2_steps=20, stage3_steps=10, min_steps=5)
@@ -157,11 +174,13 @@ def test_force_aware_grasps_with_candidates_keeps_the_best_held_candidate(box, l
     rule = force_keypoints(DOWN)
     pool_maps, pool_kps, owner = candidate_draws(model, bins, box, 2, DOWN, 3, rule, None, 3, 4, 2)
     pool_res = optimise_on_maps(box, pool_maps, pool_kps, 3, layer, cfg)
-    rows, total = least_direction_energy(box, pool_res.hand, owner)
+    rows, total, depth = least_direction_energy(box, pool_res.hand, owner)
     np.testing.assert_array_equal(maps.contact, select_draws(pool_maps, rows).contact)
+    np.testing.assert_allclose(res.losses["ranking_depth_mm"], depth[rows])
     for i, r in enumerate(rows):
         group = [j for j, o in enumerate(owner) if o == i]
-        assert total[r] == min(total[j] for j in group)
+        shallow = [j for j in group if depth[j] < RANKING_MAX_DEPTH_MM] or group
+        assert total[r] == min(total[j] for j in shallow)
         assert float(kps[i].energy) == float(pool_kps[r].energy)
     torch.testing.assert_close(res.hand.vertices, pool_res.hand.vertices[rows])
 
@@ -227,7 +246,7 @@ def test_no_force_ranked_optimises_its_first_draws_and_keeps_the_best_held(box, 
     )
     assert owner == [0, 0, 1, 1]  # both draws of each grasp, none pre-selected
     pool_res = optimise_on_maps(box, pool, pool_kps, 3, layer, cfg)
-    rows, _ = least_direction_energy(box, pool_res.hand, owner)
+    rows, _, _ = least_direction_energy(box, pool_res.hand, owner)
     np.testing.assert_array_equal(maps.contact, pool.contact[rows])
     assert _FACTORIES["no-force-ranked"]().candidates > 1
 
