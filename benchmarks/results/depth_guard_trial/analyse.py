@@ -51,10 +51,13 @@ def main() -> None:
             vals = [
                 np.mean([float(c[x]) for c in ch]) * (100 if x in cols[:3] else 1) for x in cols
             ]
-            print(f"K={k} {name:18s} " + "  ".join(f"{x} {v:.2f}" for x, v in zip(cols, vals)))
-        changed = sum(a is not b for a, b in zip(plain, guarded))
+            print(
+                f"K={k} {name:18s} "
+                + "  ".join(f"{x} {v:.2f}" for x, v in zip(cols, vals, strict=True))
+            )
+        changed = sum(a is not b for a, b in zip(plain, guarded, strict=True))
         for x in ("dist", "stable_1s", "six"):
-            d = np.array([float(b[x]) - float(a[x]) for a, b in zip(plain, guarded)])
+            d = np.array([float(b[x]) - float(a[x]) for a, b in zip(plain, guarded, strict=True)])
             d = d * (100 if x != "six" else 1)
             print(f"K={k}   paired {x}: {d.mean():+.2f} ± {d.std(ddof=1) / np.sqrt(len(d)):.2f}")
         print(f"K={k}   choices changed: {changed}")
