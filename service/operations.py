@@ -196,22 +196,25 @@ def generate_response(obj: Any, res: Any) -> api.GenerateResponse:
     )
 
 
-def generate(obj: Any, params: api.GenerateParams, progress: Any = None) -> api.GenerateResponse:
+def run_generation(obj: Any, params: api.GenerateParams, progress: Any = None) -> Any:
+    """``pipeline.generate`` with a request's parameters (the pipeline's own exceptions pass)."""
     from forcegrasp.model import pipeline
 
-    res = _pipeline_call(
-        lambda: pipeline.generate(
-            obj,
-            params.n,
-            gravity=params.gravity,
-            seed=params.seed,
-            method=params.method,
-            return_maps=params.return_maps,
-            score=params.score,
-            progress=progress,
-            return_mesh=params.return_mesh,
-        )
+    return pipeline.generate(
+        obj,
+        params.n,
+        gravity=params.gravity,
+        seed=params.seed,
+        method=params.method,
+        return_maps=params.return_maps,
+        score=params.score,
+        progress=progress,
+        return_mesh=params.return_mesh,
     )
+
+
+def generate(obj: Any, params: api.GenerateParams, progress: Any = None) -> api.GenerateResponse:
+    res = _pipeline_call(lambda: run_generation(obj, params, progress))
     return generate_response(obj, res)
 
 

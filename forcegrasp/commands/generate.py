@@ -157,16 +157,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         with progress_bar(params.method, off=args.no_progress) as progress:
-            res = pipeline.generate(
-                obj,
-                params.n,
-                gravity=params.gravity,
-                seed=params.seed,
-                method=params.method,
-                return_maps=params.return_maps,
-                score=params.score,
-                progress=progress,
-            )
+            res = operations.run_generation(obj, params, progress)
     except ApiError as e:
         print(f"forcegrasp generate: {e.code}: {e.message}", file=sys.stderr)
         return 1
