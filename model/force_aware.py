@@ -118,11 +118,6 @@ PROGRESS_DRAWS = 0.2
 """Share of ``force_aware_grasps``'s progress given to the draws and keypoint selections (about their
 share of the time at batch 16 on one thread; the optimiser takes most of the rest)."""
 
-RANKING_MAX_DEPTH_MM = 5.0
-"""The ``-ranked`` rule puts a candidate this deep in the object (deepest hand vertex, exact
-distance) after the shallower ones of its grasp: the distinction test's depth limit (5 mm), also
-the checked ranking's (``SynthConfig.hold_check_max_depth_mm``). Since the end of 2026-12-25."""
-
 PROGRESS_RANKING = 0.1
 """Share of the progress of a ranked ``force_aware_grasps`` given to the QP under many directions."""
 
@@ -137,6 +132,11 @@ On 160 further training-object rotations with all 8 draws optimised, the gain le
 5 (distinction +3.1 +- 2.2 with 3, +6.2 +- 2.6 with 5, +6.9 +- 3.0 with 8;
 ``benchmarks/results/candidates_trial``), and 5 was named before it ran on HO3D (since the end of
 2026-12-25; 3 until then). Each candidate costs one optimisation."""
+
+RANKING_MAX_DEPTH_MM = 5.0
+"""The ``-ranked`` rule puts a candidate this deep in the object (deepest hand vertex, exact
+distance) after the shallower ones of its grasp: the distinction test's depth limit (5 mm), also
+the checked ranking's (``SynthConfig.hold_check_max_depth_mm``). Since the end of 2026-12-25."""
 
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
