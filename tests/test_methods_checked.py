@@ -97,6 +97,8 @@ def test_checked_reports_progress_and_refuses_bad_settings(box, wrap) -> None:
     seen: list[float] = []
     CheckedMethod(wrap, candidates_per_grasp=2).synthesize(box, 1, DOWN, 1, seen.append)
     assert seen and seen[-1] == 1.0 and all(0.0 <= s <= 1.0 for s in seen)
+    assert all(b >= a for a, b in zip(seen, seen[1:], strict=False))
+    assert any(0.8 < s < 1.0 for s in seen)  # the hold tests report as they run
     with pytest.raises(ValueError, match="candidates_per_grasp"):
         CheckedMethod(wrap, candidates_per_grasp=0)
     with pytest.raises(ValueError, match="n must be"):

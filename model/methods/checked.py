@@ -124,7 +124,9 @@ class CheckedMethod:
         sub = progress_span(progress, 0.0, 0.8)  # generation is most of the time: 80 % of the bar
         pool = self.base.synthesize(obj, n * self.candidates_per_grasp, g_unit, seed, sub)
         cfg = checked_config().with_(hold_check_six=self.six_directions)
-        order, recs = checked_ranking(obj, pool.hand, g_unit, n, cfg)
+        order, recs = checked_ranking(
+            obj, pool.hand, g_unit, n, cfg, progress_span(progress, 0.8, 1.0)
+        )
         energies = pool.energies or [{} for _ in recs]
         pool = replace(
             pool, energies=[e | r["energies"] for e, r in zip(energies, recs, strict=True)]

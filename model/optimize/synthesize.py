@@ -382,6 +382,7 @@ def hold_checked_order(
     n: int,
     g_unit: np.ndarray,
     cfg: SynthConfig,
+    progress: Callable[[float], None] | None = None,
 ) -> list[int]:
     """Re-rank candidates (given best first by score) by a MuJoCo hold test (:mod:`.hold_check`).
 
@@ -393,7 +394,7 @@ def hold_checked_order(
     the longer time before not, then the score; untested ones follow in score order. Each
     record's energies get ``hold_tested`` (1 or 0), ``hold_held``, ``hold_disp_cm``,
     ``hold_six_held`` (-1 untested), ``hold_long_held`` (-1 untested or not asked for) and
-    ``hold_check_s``.
+    ``hold_check_s``. ``progress`` gets the share of the most tests this call may run, after each.
     """
     from forcegrasp.model.optimize.hold_check import hold_test
 
@@ -424,6 +425,8 @@ def hold_checked_order(
         )
         e["hold_tested"] = 1.0
         tested.append((hold_key(e, cfg), i))
+        if progress is not None:
+            progress(len(tested) / limit)
         if (
             res.held and long_held and not too_deep(e, cfg)
             and (not cfg.hold_check_six or res.six_held == 6)
@@ -447,16 +450,23 @@ def score_order(recs: list[dict[str, Any]]) -> list[int]:
 
 
 def checked_ranking(
-    obj: GraspObject, out: HandOutput, g_unit: np.ndarray, n: int, cfg: SynthConfig
+    obj: GraspObject,
+    out: HandOutput,
+    g_unit: np.ndarray,
+    n: int,
+    cfg: SynthConfig,
+    progress: Callable[[float], None] | None = None,
 ) -> tuple[list[int], list[dict[str, Any]]]:
     """The checked ranking of any batch of hands ``out`` (B grasps of ``obj``, canonical frame),
     wherever they came from: each assessed as the synthesizer assesses its candidates
     (``assess.assess_hands``: the QP score with its opposition and tray penalties), ordered by
     score, then re-ranked by the MuJoCo hold test (``hold_checked_order`` under ``cfg``, until
     ``n`` have held). ``g_unit`` (3,) unit gravity. Returns the order over the B hands and their
-    records (``energies`` with the score and the ``hold_*`` read-outs; no maps)."""
+    records (``energies`` with the score and the ``hold_*`` read-outs; no maps). ``progress`` gets
+    the share of the hold tests run (as ``hold_checked_order``)."""
     recs = assess_hands(obj, out, g_unit, cfg, maps=False)
-    return hold_checked_order(obj, out, recs, score_order(recs), n, g_unit, cfg), recs
+    order = hold_checked_order(obj, out, recs, score_order(recs), n, g_unit, cfg, progress)
+    return order, recs
 
 
 def too_deep(e: dict[str, float], cfg: SynthConfig) -> bool:
@@ -630,7 +640,8 @@ def synthesize(
     t_check = time.perf_counter()
     t_retry = 0.0
     if cfg.hold_check:
-        order = hold_checked_order(obj, out, recs, order, n, g_unit, cfg)
+        on_check = None if report is None else (lambda f, r=report: r(0.96 + 0.02 * f))
+        order = hold_checked_order(obj, out, recs, order, n, g_unit, cfg, on_check)
         t_check = time.perf_counter() - t_check
         rounds = 1
         while rounds < cfg.hold_check_rounds and _held_count(recs, cfg) < n:
@@ -638,7 +649,7 @@ def synthesize(
             # same way; the ranking then runs over every round's candidates.
             t_r = time.perf_counter()
             more = make_candidates(obj, layer, m, -g_unit, cfg, rng)
-            step = None if report is None else (lambda s, r=report: r(0.96))
+            step = None if report is None else (lambda s, r=report: r(0.98))
             p_more, _ = _optimise_pool(obj, layer, more, g_unit, cfg, obj_pts, obj_nrm, step, False)
             _, r_more = checked_ranking(obj, posed_hands(layer, p_more), g_unit, n, cfg)
             cands, recs = cands + more, recs + r_more
