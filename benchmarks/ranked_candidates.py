@@ -1,7 +1,10 @@
 """The ``-ranked`` rule at a given number of candidates, for the HO3D benchmark, independent of
-the registered methods' count (``force_aware.CANDIDATES_PER_GRASP``). The registered ``-ranked``
-rows of the README at 5 candidates were made this way, before 5 became that count. From the
-repository root, with this folder on the path so that the workers find it:
+the registered methods' count (``force_aware.CANDIDATES_PER_GRASP``). The README's 5-candidate
+rows without the depth guard (``results/ho3d_*-ranked5_r20``) were made this way at code
+``1c7edd3``, before 5 became that count and before the guard (``force_aware.RANKING_MAX_DEPTH_MM``).
+On later code these functions run the rule as it is, guard included: at 5 candidates, the same as
+the registered ``-ranked`` names. From the repository root, with this folder on the path so that
+the workers find it:
 
     PYTHONPATH=$PWD:$PWD/benchmarks forcegrasp benchmark ho3d \
         --method ranked_candidates:force_aware_5 --rotations 20 --seed 0 --workers 2 --out DIR
