@@ -140,28 +140,67 @@ the checked ranking's (``SynthConfig.hold_check_max_depth_mm``). Since the end o
 
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
-give no keypoint."""
+give no keypoint. A rule may also have ``many(obj, maps, rows)``, the selections of several grasps
+at once (``judge_rows``)."""
+
+
+class ForceKeypointRule:
+    """The full method's rule: ``keypoints.select_keypoints`` on a grasp's contact, part and force
+    maps, gravity ``gravity_mps2 (3,)`` m/s^2 (canonical frame); None without a contact point.
+    ``many`` judges several grasps in one ``keypoints.select_keypoints_many``, the same selections
+    bit for bit in a fraction of the time."""
+
+    def __init__(self, gravity_mps2: np.ndarray) -> None:
+        self.gravity_mps2 = np.asarray(gravity_mps2, dtype=np.float64)
+
+    def __call__(self, obj: GraspObject, maps: SampledMaps, i: int) -> Any:
+        return self.many(obj, maps, [i])[0]
+
+    def many(self, obj: GraspObject, maps: SampledMaps, rows: Sequence[int]) -> list[Any]:
+        """The selections of grasps ``rows`` of ``maps`` (None for a grasp without keypoints)."""
+        from forcegrasp.model.keypoints import select_keypoints_many
+
+        if maps.force is None:
+            raise ValueError("the maps carry no force (a generator without the force branch)")
+        sels = select_keypoints_many(
+            obj.points,
+            obj.normals,
+            [(maps.contact[i], maps.part[i], maps.force[i]) for i in rows],
+            gravity_mps2=self.gravity_mps2,
+        )
+        return [kp if len(kp.parts) else None for kp in sels]
 
 
 def force_keypoints(gravity_mps2: np.ndarray) -> KeypointRule:
-    """The full method's rule: ``keypoints.select_keypoints`` on a grasp's contact, part and force
-    maps, gravity ``gravity_mps2 (3,)`` m/s^2 (canonical frame); None without a contact point."""
-    from forcegrasp.model.keypoints import select_keypoints
+    """The full method's rule (``ForceKeypointRule``) for gravity ``gravity_mps2 (3,)`` m/s^2."""
+    return ForceKeypointRule(gravity_mps2)
 
-    def rule(obj: GraspObject, maps: SampledMaps, i: int) -> Any:
-        if maps.force is None:
-            raise ValueError("the maps carry no force (a generator without the force branch)")
-        kp = select_keypoints(
-            obj.points,
-            obj.normals,
-            maps.contact[i],
-            maps.part[i],
-            maps.force[i],
-            gravity_mps2=gravity_mps2,
-        )
-        return kp if len(kp.parts) else None
 
-    return rule
+JUDGE_CHUNK_DRAWS = 32
+"""``judge_rows`` hands a batched rule at most this many draws at a time (and reports progress
+after each chunk)."""
+
+
+def judge_rows(
+    obj: GraspObject,
+    maps: SampledMaps,
+    rows: Sequence[int],
+    rule: KeypointRule,
+    progress: Progress | None = None,
+) -> list[Any]:
+    """``rule(obj, maps, r)`` for every row of ``rows``, in order: through the rule's ``many`` in
+    chunks of ``JUDGE_CHUNK_DRAWS`` where it has one, else one row at a time. ``progress`` gets the
+    share of rows judged."""
+    many = getattr(rule, "many", None)
+    rows = list(rows)
+    step = JUDGE_CHUNK_DRAWS if many is not None else 1
+    out: list[Any] = []
+    for a in range(0, len(rows), step):
+        chunk = rows[a : a + step]
+        out.extend(many(obj, maps, chunk) if many is not None else [rule(obj, maps, chunk[0])])
+        if progress is not None:
+            progress(len(out) / len(rows))
+    return out
 
 
 def keypoints_by_rule(obj: GraspObject, maps: SampledMaps, rule: KeypointRule) -> list[Any]:
@@ -184,6 +223,13 @@ def keypoints_for_maps(obj: GraspObject, maps: SampledMaps, gravity_mps2: np.nda
     return keypoints_by_rule(obj, maps, force_keypoints(gravity_mps2))
 
 
+def draw_energy(kp: Any) -> float:
+    """The stability energy a draw's keypoint selection ``kp`` is ranked by (NaN, from the
+    force-free rule, counts as 0)."""
+    e = float(kp.energy)
+    return 0.0 if np.isnan(e) else e
+
+
 def least_energy_draws(kps: Iterable[Any], keep: int, tie_tol: float = 1e-9) -> list[int]:
     """The indices of up to ``keep`` keypoint selections of least stability energy among ``kps``
     (one per draw of the same grasp; None for a draw without keypoints, never chosen), least first.
@@ -200,8 +246,7 @@ def least_energy_draws(kps: Iterable[Any], keep: int, tie_tol: float = 1e-9) -> 
     for i, kp in enumerate(kps):
         if kp is None:
             continue
-        e = float(kp.energy)
-        energy[i] = 0.0 if np.isnan(e) else e
+        energy[i] = draw_energy(kp)
         held += energy[i] <= tie_tol
         if held >= keep:
             break
@@ -317,19 +362,15 @@ def draw_with_keypoints(
         return prepare(m) if prepare is not None else m
 
     maps = draw(n, seed)
-    kps = []
-    for i in range(n):
-        kps.append(rule(obj, maps, i))
-        if progress is not None:
-            progress((i + 1) / n)
+    kps = judge_rows(obj, maps, range(n), rule, progress)
     for r in range(1, rounds + 1):
         empty = [i for i, kp in enumerate(kps) if kp is None]
         if not empty:
             break
         new = draw(len(empty), redraw_seed(seed, r))
         maps = _with_rows(maps, empty, new)
-        for i in empty:
-            kps[i] = rule(obj, maps, i)
+        for i, kp in zip(empty, judge_rows(obj, maps, empty, rule), strict=True):
+            kps[i] = kp
     for i, kp in enumerate(kps):
         if kp is None:
             raise NoContactPredicted.for_grasp(i, maps.contact[i], rounds)
@@ -398,7 +439,13 @@ def ranked_draws(
     """For each grasp ``i`` of ``n``, up to ``keep`` draws among ``i k .. i k + k - 1`` of ``pool``
     whose keypoints by ``rule`` have the least energy (``least_energy_draws``, which stops once
     ``keep`` draws hold), least first, as ``(row of pool, keypoints)`` pairs; an empty list for a
-    grasp with no keypoint in any of its ``k`` draws. ``progress`` gets the share of grasps done."""
+    grasp with no keypoint in any of its ``k`` draws. ``progress`` gets the share of grasps done.
+
+    A rule with ``many`` (``judge_rows``) judges the grasps' draws in waves, draw ``j`` of every
+    grasp that still needs one in wave ``j``; the draws judged and the choices are those of the
+    grasp-by-grasp order."""
+    if getattr(rule, "many", None) is not None:
+        return _ranked_draws_in_waves(pool, n, k, obj, rule, keep, progress)
     out: list[list[tuple[int, Any]]] = []
     for i in range(n):
         judged: list[Any] = []
@@ -412,6 +459,41 @@ def ranked_draws(
         if progress is not None:
             progress((i + 1) / n)
     return out
+
+
+def _ranked_draws_in_waves(
+    pool: SampledMaps,
+    n: int,
+    k: int,
+    obj: GraspObject,
+    rule: KeypointRule,
+    keep: int,
+    progress: Progress | None,
+    tie_tol: float = 1e-9,
+) -> list[list[tuple[int, Any]]]:
+    """``ranked_draws`` for a rule with ``many``: wave ``j`` judges draw ``j`` of every grasp with
+    fewer than ``keep`` draws of energy <= ``tie_tol`` so far, in one ``judge_rows``, so the draws
+    judged are those ``least_energy_draws`` reads one grasp at a time. ``progress`` gets the share
+    of waves done."""
+    judged: list[list[Any]] = [[] for _ in range(n)]
+    held = [0] * n
+    for j in range(k):
+        open_ = [i for i in range(n) if held[i] < keep]
+        if not open_:
+            break
+        for i, kp in zip(
+            open_, judge_rows(obj, pool, [i * k + j for i in open_], rule), strict=True
+        ):
+            judged[i].append(kp)
+            held[i] += kp is not None and draw_energy(kp) <= tie_tol
+        if progress is not None:
+            progress((j + 1) / k)
+    if progress is not None:
+        progress(1.0)
+    return [
+        [(i * k + d, judged[i][d]) for d in least_energy_draws(judged[i], keep, tie_tol)]
+        for i in range(n)
+    ]
 
 
 def least_energy_of_draws(

@@ -37,7 +37,7 @@ sample points), the same for every candidate.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +45,7 @@ import numpy as np
 
 from forcegrasp.model.contact import ContactMaps
 from forcegrasp.model.gravity import check_gravity_mps2
-from forcegrasp.model.stability import GRAVITY, default_inertia, stability_energy_many
+from forcegrasp.model.stability import GRAVITY, default_inertia, stability_energies_of_calls
 
 NUM_PARTS = 16
 CONTACT_THRESHOLD = 0.11
@@ -235,30 +235,144 @@ def select_keypoints(
     Returns:
         ``KeypointSelection``.
     """
+    return select_keypoints_many(
+        points, normals, [(contact, part, force)], n_kp, contact_threshold, offset_m, com,
+        gravity_mps2, mu, mass, inertia, cluster_distance, normal_weight, tie_tol,
+        allow_weak_gravity,
+    )[0]  # fmt: skip
+
+
+def select_keypoints_many(
+    points: np.ndarray,
+    normals: np.ndarray,
+    maps: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    n_kp: int = 3,
+    contact_threshold: float = CONTACT_THRESHOLD,
+    offset_m: float = TARGET_OFFSET_M,
+    com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+    gravity_mps2: Sequence[float] | np.ndarray = GRAVITY,
+    mu: float = 1.0,
+    mass: float = 1.0,
+    inertia: float | None = None,
+    cluster_distance: float = CLUSTER_DISTANCE,
+    normal_weight: float = CLUSTER_NORMAL_WEIGHT,
+    tie_tol: float = 1e-9,
+    allow_weak_gravity: bool = False,
+) -> list[KeypointSelection]:
+    """``select_keypoints`` on several sets of maps of the same object: ``maps`` a list of
+    ``(contact (N,), part (N,), force (N,))``, the other arguments as there. The selections run in
+    step, and each round's stability energies of all of them are solved together
+    (``stability.stability_energies_of_calls``), so the result is the list of ``select_keypoints``
+    results, bit for bit, in a fraction of the time. An invalid map raises before any work."""
     if n_kp < 1:
         raise ValueError(f"n_kp must be >= 1, got {n_kp}")
-    x, n, c, p, f = _check_maps(points, normals, contact, part, force)
-    com_ = np.asarray(com, dtype=np.float64).reshape(3)
-    check_gravity_mps2(gravity_mps2, allow_weak=allow_weak_gravity)
-    g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
-    if inertia is None:
-        inertia_ = float(default_inertia(x, com_, mass)) if len(x) else 0.0
-        inertia_ = inertia_ if inertia_ > 0 else 1.0
-    else:
-        inertia_ = float(inertia)
+    checked = [_check_maps(points, normals, c, p, f) for c, p, f in maps]
+    physics = _Physics.of(points, com, gravity_mps2, mu, mass, inertia, allow_weak_gravity)
+    steps = [
+        _selection_steps(
+            *arrays,
+            physics.gravity_mps2,
+            n_kp,
+            contact_threshold,
+            offset_m,
+            cluster_distance,
+            normal_weight,
+            tie_tol,
+        )  # fmt: skip
+        for arrays in checked
+    ]
+    return _run_lockstep(steps, physics)
 
-    def energies_of(problems: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
-        res = stability_energy_many(
-            problems,
-            com=com_,
-            gravity_mps2=g,
-            mu=mu,
-            mass=mass,
-            inertia=inertia_,
+
+Problem = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""A stability problem: contact points (K, 3) metres, unit normals (K, 3), forces (K,) newtons."""
+
+
+@dataclass(frozen=True)
+class _Physics:
+    """The physics shared by a selection's stability energies (``stability_energy``'s arguments)."""
+
+    com: np.ndarray
+    gravity_mps2: np.ndarray
+    mu: float
+    mass: float
+    inertia: float
+
+    @classmethod
+    def of(
+        cls,
+        points: np.ndarray,
+        com: Sequence[float] | np.ndarray,
+        gravity_mps2: Sequence[float] | np.ndarray,
+        mu: float,
+        mass: float,
+        inertia: float | None,
+        allow_weak_gravity: bool,
+    ) -> _Physics:
+        """Checked arguments; ``inertia`` None: ``0.4 mass max |x_i - com|^2`` over ``points``."""
+        com_ = np.asarray(com, dtype=np.float64).reshape(3)
+        check_gravity_mps2(gravity_mps2, allow_weak=allow_weak_gravity)
+        g = np.asarray(gravity_mps2, dtype=np.float64).reshape(3)
+        if inertia is None:
+            x = np.asarray(points, dtype=np.float64)
+            inertia_ = float(default_inertia(x, com_, mass)) if len(x) else 0.0
+            inertia_ = inertia_ if inertia_ > 0 else 1.0
+        else:
+            inertia_ = float(inertia)
+        return cls(com_, g, float(mu), float(mass), inertia_)
+
+
+def _run_lockstep(
+    steps: list[Generator[list[Problem], np.ndarray, KeypointSelection]], physics: _Physics
+) -> list[KeypointSelection]:
+    """Drive selections (``_selection_steps``) together: each round, the energies every pending one
+    asks for are solved in one ``stability_energies_of_calls``."""
+    out: list[KeypointSelection | None] = [None] * len(steps)
+    pending: dict[int, list[Problem]] = {}
+
+    def advance(i: int, energies: np.ndarray | None) -> None:
+        try:
+            pending[i] = next(steps[i]) if energies is None else steps[i].send(energies)
+        except StopIteration as done:
+            out[i] = done.value
+            pending.pop(i, None)
+
+    for i in range(len(steps)):
+        advance(i, None)
+    while pending:
+        ids = list(pending)
+        energies = stability_energies_of_calls(
+            [pending[i] for i in ids],
+            com=physics.com,
+            gravity_mps2=physics.gravity_mps2,
+            mu=physics.mu,
+            mass=physics.mass,
+            inertia=physics.inertia,
             allow_weak_gravity=True,
         )
-        return res.energy
+        for i, e in zip(ids, energies, strict=True):
+            advance(i, e)
+    assert all(sel is not None for sel in out)
+    return out  # type: ignore[return-value]
 
+
+def _selection_steps(
+    x: np.ndarray,
+    n: np.ndarray,
+    c: np.ndarray,
+    p: np.ndarray,
+    f: np.ndarray,
+    g: np.ndarray,
+    n_kp: int,
+    contact_threshold: float,
+    offset_m: float,
+    cluster_distance: float,
+    normal_weight: float,
+    tie_tol: float,
+) -> Generator[list[Problem], np.ndarray, KeypointSelection]:
+    """The selection of ``select_keypoints`` on checked maps, as a generator: it yields each list of
+    stability problems whose energies it needs and is sent their energies (K,) back; it returns the
+    ``KeypointSelection``."""
     in_contact = c > contact_threshold
     contact_parts = np.unique(p[in_contact])
     candidates: dict[int, list[ClusterCandidate]] = {}
@@ -287,7 +401,7 @@ def select_keypoints(
     for h in order:
         cands = candidates[h]
         context = _context(candidates, chosen, h)
-        energies = energies_of([_problem([cd] + context) for cd in cands])
+        energies = yield [_problem([cd] + context) for cd in cands]
         best = _argmin_tie(energies, np.array([cd.force for cd in cands]), tie_tol)
         chosen[h] = best
         candidates[h] = [
@@ -304,7 +418,7 @@ def select_keypoints(
     # Combination choice, eq. H_0.
     k = min(n_kp, len(parts_h))
     combos = np.array(list(itertools.combinations(range(len(parts_h)), k)), dtype=np.int64)
-    combo_e = energies_of([(part_centres[cb], part_normals[cb], part_forces[cb]) for cb in combos])
+    combo_e = yield [(part_centres[cb], part_normals[cb], part_forces[cb]) for cb in combos]
     best = _argmin_tie(combo_e, part_forces[combos].sum(axis=1), tie_tol)
     cb = combos[best]
     return KeypointSelection(

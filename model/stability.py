@@ -700,7 +700,7 @@ def stability_energy_many(
             gk: stability_energy_many(
                 [problems[int(i)] for i in ids], com=com, gravity_mps2=gravity_mps2, mu=mu, mass=mass,
                 allow_weak_gravity=allow_weak_gravity,
-                inertia=None if inertia is None or np.ndim(inertia) == 0
+                inertia=inertia if inertia is None or np.ndim(inertia) == 0
                 else np.asarray(inertia)[ids],
             )
             for gk, ids in parts.items()
@@ -722,19 +722,8 @@ def stability_energy_many(
             iterations=max(r.iterations for r in res.values()),
             **out,  # type: ignore[arg-type]
         )
-    p = np.zeros((bsz, npts, 3))
-    n = np.zeros((bsz, npts, 3))
-    n[..., 2] = 1.0
-    f = np.zeros((bsz, npts))
-    mask = np.zeros((bsz, npts), dtype=bool)
-    for k, (pk, nk, fk) in enumerate(problems):
-        m = len(fk)
-        p[k, :m], n[k, :m], f[k, :m], mask[k, :m] = pk, nk, fk, True
     return stability_energy_batch(
-        p,
-        n,
-        f,
-        mask,
+        *_padded(problems, npts),
         com=com,
         gravity_mps2=gravity_mps2,
         mu=mu,
@@ -742,6 +731,72 @@ def stability_energy_many(
         inertia=inertia,
         allow_weak_gravity=allow_weak_gravity,
     )
+
+
+def _padded(
+    problems: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], width: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``problems`` padded to ``width`` contacts: points, normals (B, width, 3), forces and mask
+    (B, width); padded contacts have zero force and normal +z."""
+    bsz = len(problems)
+    p = np.zeros((bsz, width, 3))
+    n = np.zeros((bsz, width, 3))
+    n[..., 2] = 1.0
+    f = np.zeros((bsz, width))
+    mask = np.zeros((bsz, width), dtype=bool)
+    for k, (pk, nk, fk) in enumerate(problems):
+        m = len(fk)
+        p[k, :m], n[k, :m], f[k, :m], mask[k, :m] = pk, nk, fk, True
+    return p, n, f, mask
+
+
+def padded_widths(sizes: Sequence[int] | np.ndarray) -> np.ndarray:
+    """(B,) the width each problem of one ``stability_energy_many`` call of these contact counts
+    is padded to: the largest count among the call's problems in its size group (counts up to the
+    same power of two)."""
+    s = np.asarray(sizes, dtype=np.int64)
+    groups = np.ceil(np.log2(np.maximum(s, 1))).astype(np.int64)
+    out = np.zeros_like(s)
+    for gk in np.unique(groups):
+        ids = groups == gk
+        out[ids] = s[ids].max()
+    return out
+
+
+def stability_energies_of_calls(
+    calls: Sequence[Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]],
+    inertia: float,
+    com: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+    gravity_mps2: Sequence[float] | np.ndarray = GRAVITY,
+    mu: float = 1.0,
+    mass: float = 1.0,
+    allow_weak_gravity: bool = False,
+) -> list[np.ndarray]:
+    """The energies that ``stability_energy_many`` gives each list of ``calls`` (one (K_i,) array
+    per list), with every problem of the same padded width (``padded_widths`` within its own
+    list) solved in one batch, so many small calls cost a few large ones. The solver treats each
+    problem of a batch on its own, so the energies are those of the separate calls, bit for bit.
+    ``inertia`` (kg m^2) is shared by all; the other arguments are ``stability_energy``'s."""
+    flat = [pr for call in calls for pr in call]
+    widths = np.concatenate(
+        [padded_widths([len(pr[2]) for pr in call]) for call in calls if len(call)]
+        or [np.zeros(0, dtype=np.int64)]
+    )
+    energy = np.zeros(len(flat))
+    for w in np.unique(widths):
+        ids = np.flatnonzero(widths == w)
+        res = stability_energy_batch(
+            *_padded([flat[i] for i in ids], int(w)),
+            com=com,
+            gravity_mps2=gravity_mps2,
+            mu=mu,
+            mass=mass,
+            inertia=inertia,
+            allow_weak_gravity=allow_weak_gravity,
+        )
+        energy[ids] = res.energy
+    ends = np.cumsum([len(call) for call in calls])
+    return np.split(energy, ends[:-1]) if len(calls) else []
 
 
 # ----------------------------------------------------------------------------------------------

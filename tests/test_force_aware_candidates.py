@@ -22,6 +22,7 @@ from forcegrasp.model.force_aware import (
     least_direction_energy,
     least_energy_draw,
     least_energy_draws,
+    ranked_draws,
     sample_maps,
 )
 from forcegrasp.model.force_bins import ForceBins
@@ -66,6 +67,39 @@ def test_least_energy_draws_reads_no_further_than_it_needs() -> None:
 
     assert least_energy_draws(lazy(), 2) == [1, 3]
     assert read == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("keep", [1, 2, 3])
+def test_a_batched_rule_judges_the_same_draws_in_waves(keep) -> None:
+    """A rule with ``many`` is handed draw ``j`` of every grasp still short of ``keep`` held draws
+    at once; the draws it judges and the choices are those of the one-draw-at-a-time order."""
+    energies = [[2.0, 0.0, 5.0, 0.0, 1.0], [0.0, 0.0, 0.0, 3.0, 0.0], [None, 4.0, None, 0.0, 2.0]]
+    k = 5
+
+    def judge(i: int) -> SimpleNamespace | None:
+        e = energies[i // k][i % k]
+        return None if e is None else kp(e, draw=i)
+
+    one: list[int] = []
+    batched: list[list[int]] = []
+
+    def single(obj, maps, i):
+        one.append(i)
+        return judge(i)
+
+    class Batched:
+        def __call__(self, obj, maps, i):
+            raise AssertionError("judged one at a time")
+
+        def many(self, obj, maps, rows):
+            batched.append(list(rows))
+            return [judge(i) for i in rows]
+
+    want = ranked_draws(None, 3, k, None, single, keep)
+    got = ranked_draws(None, 3, k, None, Batched(), keep)
+    assert [[r for r, _ in g] for g in got] == [[r for r, _ in g] for g in want]
+    assert sorted(r for rows in batched for r in rows) == sorted(one)
+    assert len(batched) <= k and all(len(rows) <= 3 for rows in batched)
 
 
 def test_the_ranked_variants_optimise_several_candidates(tiny_force_aware) -> None:

@@ -14,6 +14,7 @@ from forcegrasp.model.keypoints import (
     cluster_points,
     select_keypoints,
     select_keypoints_from_maps,
+    select_keypoints_many,
 )
 from forcegrasp.model.stability import stability_energy
 
@@ -217,3 +218,41 @@ def test_bad_maps_raise() -> None:
         select_keypoints(pts, nrm, z[:10], z, z)
     with pytest.raises(ValueError, match="n_kp"):
         select_keypoints(pts, nrm, z, z, z, n_kp=0)
+
+
+def _same_selection(a, b) -> bool:
+    arrays = ("parts", "centres", "normals", "targets", "forces", "contact_parts", "part_centres",
+              "part_normals", "part_forces", "combinations", "combination_energies")  # fmt: skip
+    return (
+        all(np.array_equal(getattr(a, f), getattr(b, f)) for f in arrays)
+        and a.energy == b.energy
+        and a.visit_order == b.visit_order
+        and a.chosen_cluster == b.chosen_cluster
+        and {h: [c.energy for c in cs] for h, cs in a.candidates.items()}
+        == {h: [c.energy for c in cs] for h, cs in b.candidates.items()}
+    )
+
+
+def test_many_selections_in_step_are_the_single_selections_bit_for_bit() -> None:
+    """``select_keypoints_many`` runs the selections together and solves each round's energies in
+    shared batches; every selection, energy and cluster choice is exactly ``select_keypoints``'s,
+    whatever the number of parts and clusters of the others (an empty map included)."""
+    pts, nrm = _sphere(1024)
+    rng = np.random.default_rng(3)
+    maps = []
+    for k in range(9):
+        parts = rng.choice(16, size=int(rng.integers(1, 7)), replace=False)
+        patches = [(list(rng.normal(size=3)), int(h), float(rng.exponential(5.0))) for h in parts]
+        maps.append(_maps(nrm, patches, half_angle_deg=float(rng.uniform(8, 30))))
+        if k == 4:
+            maps.append((np.zeros(len(pts)), np.zeros(len(pts)), np.zeros(len(pts))))
+    g = np.array([0.0, -3.0, -9.0])
+    many = select_keypoints_many(pts, nrm, maps, gravity_mps2=g)
+    assert len(many) == len(maps) and many[5].n_keypoints == 0
+    assert sum(s.n_keypoints == 3 for s in many) >= 5
+    for sel, (c, p, f) in zip(many, maps, strict=True):
+        assert _same_selection(sel, select_keypoints(pts, nrm, c, p, f, gravity_mps2=g))
+    assert select_keypoints_many(pts, nrm, []) == []
+    bad = (np.zeros(len(pts)), np.zeros(len(pts)), -np.ones(len(pts)))
+    with pytest.raises(ValueError, match="forces"):
+        select_keypoints_many(pts, nrm, [maps[0], bad])

@@ -9,6 +9,8 @@ import torch
 from forcegrasp.model.stability import (
     default_inertia,
     energy_gap_bound,
+    padded_widths,
+    stability_energies_of_calls,
     stability_energy,
     stability_energy_batch,
     stability_energy_many,
@@ -186,6 +188,46 @@ def test_batched_padding_does_not_change_the_answer() -> None:
     padded = stability_energy_batch(pp, nn, ff, mask=mask)
     assert padded.energy[0] == pytest.approx(alone, abs=1e-9)
     assert (padded.gamma[0, 6:] == 0).all()
+
+
+def test_a_given_inertia_holds_for_problems_of_every_size() -> None:
+    """Problems of sizes in different powers of two are solved in groups; a scalar inertia reaches
+    every group (it was once dropped there, for the ball approximation of each problem)."""
+    rng = np.random.default_rng(4)
+    problems = [_random_problem(rng, k) for k in (2, 3, 9, 17)]
+    problems = [(p * 1.7, n, f) for p, n, f in problems]  # inertia 0.02 differs from the ball's
+    many = stability_energy_many(problems, inertia=0.02).energy
+    alone = [stability_energy(*pr, inertia=0.02).energy for pr in problems]
+    np.testing.assert_allclose(many, alone, rtol=0, atol=1e-6)
+    ball = [stability_energy(*pr).energy for pr in problems]
+    assert np.abs(np.array(ball) - alone).max() > 1e-3
+
+
+def test_padded_widths_follow_the_size_groups_of_one_call() -> None:
+    """Counts up to the same power of two share the largest count of their group in the call."""
+    assert padded_widths([1, 3, 4, 5, 9, 2]).tolist() == [1, 4, 4, 5, 9, 2]
+    assert padded_widths([7]).tolist() == [7]
+
+
+def test_calls_solved_together_give_each_call_its_own_energies_bit_for_bit() -> None:
+    """``stability_energies_of_calls`` merges many calls' problems into batches of equal padded
+    width; the solver treats each problem of a batch on its own, so every energy is exactly the one
+    ``stability_energy_many`` gives its own call (the keypoint selection relies on it)."""
+    rng = np.random.default_rng(11)
+    calls = [
+        [_random_problem(rng, int(rng.integers(1, 14))) for _ in range(int(rng.integers(1, 7)))]
+        for _ in range(12)
+    ]
+    calls.insert(3, [])
+    inertia = 0.4 * R**2
+    g = (1.0, -2.0, -9.0)
+    together = stability_energies_of_calls(calls, gravity_mps2=g, inertia=inertia)
+    assert [len(e) for e in together] == [len(c) for c in calls]
+    for call, energies in zip(calls, together, strict=True):
+        if call:
+            alone = stability_energy_many(call, gravity_mps2=g, inertia=inertia).energy
+            np.testing.assert_array_equal(energies, alone)
+    assert stability_energies_of_calls([], inertia=inertia) == []
 
 
 def test_gap_bound_is_zero_at_a_known_optimum() -> None:
