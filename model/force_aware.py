@@ -11,8 +11,9 @@ turning back.
 
 Departures, each measured (the README's "The learned generator: status"): each grasp keeps the
 least-energy of ``DRAWS_PER_GRASP`` draws (``draw_with_keypoints``); with ``candidates`` > 1 (the
-``-ranked`` methods) several of them are optimised and the final hand that holds best under many
-gravity directions is kept (``candidate_draws``, ``least_direction_energy``).
+``-ranked`` methods) several of them are optimised and the hand that holds best under many
+gravity directions partway through the optimiser is kept and finished (``candidate_draws``,
+``least_direction_energy``, ``RANKING_AFTER_STEPS``).
 """
 
 from __future__ import annotations
@@ -137,6 +138,15 @@ RANKING_MAX_DEPTH_MM = 5.0
 """The ``-ranked`` rule puts a candidate this deep in the object (deepest hand vertex, exact
 distance) after the shallower ones of its grasp: the distinction test's depth limit (5 mm), also
 the checked ranking's (``SynthConfig.hold_check_max_depth_mm``). Since the end of 2026-12-25."""
+
+RANKING_AFTER_STEPS = 60
+"""The ``-ranked`` rule judges its candidates after this many of the optimiser's stage-3 steps
+(``optimize.optimizer.Prune``); only each grasp's chosen candidate runs the rest of stage 3
+(200 steps), which is most of the time a candidate costs. Chosen on training objects
+(``benchmarks/results/staged_ranking_trial``, 160 object rotations) among 0, 20 and 60 steps:
+after 60 it chose as well as on the final hands (distinction +0.6 +- 2.4, six directions -0.1 +-
+0.1); after stage 2 alone it held in fewer directions (-0.3 +- 0.1). Since 2026-12-25, nineteenth
+session; before, every candidate ran all of stage 3."""
 
 KeypointRule = Callable[[GraspObject, SampledMaps, int], Any]
 """``rule(obj, maps, i)``: the keypoint selection of grasp ``i`` of ``maps``, or None when its maps
@@ -562,38 +572,76 @@ def force_aware_grasps(
     ``avg-force`` ablation's mean force).
 
     ``candidates`` > 1 (with K > 1; ignored at K = 1): up to that many least-energy draws per
-    grasp are optimised in one batch (``candidate_draws``) and each grasp keeps the one whose final
-    hand holds best under many gravity directions, shallower than ``RANKING_MAX_DEPTH_MM`` first
-    (``least_direction_energy``); its summed QP energy and its depth are added to the result's
-    losses as ``direction_qp_energy`` and ``ranking_depth_mm``. ``rule`` chooses the
+    grasp are optimised in one batch (``candidate_draws``); after ``RANKING_AFTER_STEPS`` steps of
+    stage 3 each grasp keeps the one whose hand holds best under many gravity directions,
+    shallower than ``RANKING_MAX_DEPTH_MM`` first (``least_direction_energy``), and only the kept
+    ones finish stage 3. The kept hand's summed QP energy and its depth at that point are added to
+    the result's losses as ``direction_qp_energy`` and ``ranking_depth_mm``. ``rule`` chooses the
     keypoints (default ``force_keypoints``; the ``no-force`` ablation's has no energy, so its
     candidates are its first draws with keypoints).
 
     ``progress`` is called with the share done as the work goes (the draws and keypoints take the
     first ``PROGRESS_DRAWS``, the optimiser's steps most of the rest, the ranking the last
     ``PROGRESS_RANKING``); an exception it raises stops the work (a cancelled job)."""
+    from forcegrasp.model.optimize.config import generator_optim_config
+    from forcegrasp.model.optimize.optimizer import Prune
+
     g_mps2 = gravity_from_direction(gravity)
     rule = force_keypoints(g_mps2) if rule is None else rule
-    ranked = candidates > 1 and draws_per_grasp > 1
-    end_optimise = 1.0 - PROGRESS_RANKING if ranked else 1.0
+    optim_config = generator_optim_config() if optim_config is None else optim_config
     on_draws = progress_span(progress, 0.0, PROGRESS_DRAWS)
-    on_optimise = progress_span(progress, PROGRESS_DRAWS, end_optimise)
-    if not ranked:
+    if not (candidates > 1 and draws_per_grasp > 1):
         maps, kps = draw_with_keypoints(
             model, bins, obj, n, g_mps2, seed, rule, prepare, draws_per_grasp=draws_per_grasp,
             progress=on_draws,
         )  # fmt: skip
+        on_optimise = progress_span(progress, PROGRESS_DRAWS, 1.0)
         return maps, kps, optimise_on_maps(obj, maps, kps, seed, layer, optim_config, on_optimise)
     maps, kps, owner = candidate_draws(
         model, bins, obj, n, g_mps2, seed, rule, prepare, REDRAW_ROUNDS, draws_per_grasp, candidates,
         progress=on_draws,
     )  # fmt: skip
-    res = optimise_on_maps(obj, maps, kps, seed, layer, optim_config, on_optimise)
-    on_ranking = progress_span(progress, end_optimise, 1.0)
-    rows, total, depth_mm = least_direction_energy(obj, res.hand, owner, progress=on_ranking)
-    res.losses["direction_qp_energy"] = total
-    res.losses["ranking_depth_mm"] = depth_mm
-    return select_draws(maps, rows), [kps[r] for r in rows], res.take(rows)
+    after = min(RANKING_AFTER_STEPS, optim_config.stage3_steps)
+    shares = _RankedProgress(progress, optim_config, after)
+    ranking: dict[str, Any] = {}
+
+    def choose(hand: Any) -> list[int]:
+        rows, total, depth_mm = least_direction_energy(obj, hand, owner, progress=shares.ranking)
+        ranking.update(rows=rows, total=total, depth_mm=depth_mm)
+        shares.ranked = True
+        return rows
+
+    res = optimise_on_maps(
+        obj, maps, kps, seed, layer, optim_config, shares.optimise, prune=Prune(after, choose)
+    )
+    rows = ranking["rows"]
+    res.losses["direction_qp_energy"] = ranking["total"][rows]
+    res.losses["ranking_depth_mm"] = ranking["depth_mm"][rows]
+    return select_draws(maps, rows), [kps[r] for r in rows], res
+
+
+class _RankedProgress:
+    """The progress of a ranked ``force_aware_grasps`` after the draws' share: the optimiser's
+    steps up to the ranking (stage-3 step ``after``), the ranking's ``PROGRESS_RANKING``, then the
+    optimiser's remaining steps. ``optimise`` and ``ranking`` are None without ``progress``."""
+
+    def __init__(self, progress: Progress | None, cfg: Any, after: int) -> None:
+        self.ranked = False
+        total = max(1, cfg.stage2_steps + cfg.stage3_steps)
+        self.span = 1.0 - PROGRESS_DRAWS - PROGRESS_RANKING
+        self.at = PROGRESS_DRAWS + self.span * (cfg.stage2_steps + after) / total
+        self.report = progress
+        self.optimise = None if progress is None else self._optimise
+        self.ranking = None if progress is None else self._ranking
+
+    def _optimise(self, f: float) -> None:
+        assert self.report is not None
+        share = PROGRESS_DRAWS + self.span * f + (PROGRESS_RANKING if self.ranked else 0.0)
+        self.report(1.0 if f >= 1.0 and self.ranked else min(share, 1.0))
+
+    def _ranking(self, f: float) -> None:
+        assert self.report is not None
+        self.report(min(self.at + PROGRESS_RANKING * f, 1.0))
 
 
 def optimise_on_maps(
@@ -604,6 +652,7 @@ def optimise_on_maps(
     layer: Any = None,
     optim_config: Any = None,
     progress: Progress | None = None,
+    prune: Any = None,
 ) -> Any:
     """The keypoint-guided optimiser on B grasps' maps and keypoint selections (one per grasp), with
     ``optimize.config.generator_optim_config()`` unless ``optim_config`` is given. Maps without
@@ -619,5 +668,5 @@ def optimise_on_maps(
     per_grasp = [(maps.contact[i], maps.part[i], force[i]) for i in range(b)]
     return optimize_grasp(
         obj, per_grasp, kps, layer=layer, batch_size=b, seed=seed, config=optim_config,
-        progress=progress,
+        progress=progress, prune=prune,
     )  # fmt: skip

@@ -14,6 +14,7 @@ from generator_configs import TINY_GENERATOR
 from forcegrasp.model.force_aware import (
     PROGRESS_DRAWS,
     PROGRESS_RANKING,
+    RANKING_AFTER_STEPS,
     RANKING_MAX_DEPTH_MM,
     SampledMaps,
     candidate_draws,
@@ -285,14 +286,15 @@ def test_no_force_ranked_optimises_its_first_draws_and_keeps_the_best_held(box, 
     assert _FACTORIES["no-force-ranked"]().candidates > 1
 
 
-@pytest.mark.parametrize("candidates", [1, 2])
-def test_progress_rises_through_every_phase_and_ends_at_one(box, layer, candidates) -> None:
+@pytest.mark.parametrize(("candidates", "stage3"), [(1, 8), (2, 8), (2, RANKING_AFTER_STEPS + 4)])
+def test_progress_rises_through_every_phase_and_ends_at_one(box, layer, candidates, stage3) -> None:
     """``progress`` is called as the work goes: per grasp of the draws, per optimiser step and,
-    ranked, per candidate of the QP ranking; in [0, 1], never falling, ending at exactly 1. The
-    results are those of a run without it."""
+    ranked, per candidate of the QP ranking (at the end of stage 3 or partway, where the ranking
+    runs); in [0, 1], never falling, ending at exactly 1. The results are those of a run without
+    it."""
     torch.manual_seed(0)
     model, bins = ForceAwareGenerator(TINY_GENERATOR).eval(), ForceBins()
-    cfg = OptimConfig(stage2_steps=12, stage3_steps=8, min_steps=50)
+    cfg = OptimConfig(stage2_steps=12, stage3_steps=stage3, min_steps=100)
     args = (model, bins, box, 3, np.array([0, 0, -1.0]), 3)
     kw = {"layer": layer, "optim_config": cfg, "draws_per_grasp": 4, "candidates": candidates}
     seen: list[float] = []
@@ -301,9 +303,13 @@ def test_progress_rises_through_every_phase_and_ends_at_one(box, layer, candidat
     assert all(b >= a for a, b in zip(seen, seen[1:], strict=False)), seen
     draws = [f for f in seen if f <= PROGRESS_DRAWS]
     assert len(draws) >= 3  # one per grasp
-    assert len(set(seen)) >= 3 + 12 + 8  # and one per optimiser step
-    if candidates > 1:  # the ranking reports its own share
-        assert sum(f > 1.0 - PROGRESS_RANKING for f in seen) >= 3
+    assert len(set(seen)) >= 3 + 12 + stage3  # and one per optimiser step
+    if candidates > 1:  # the ranking reports its own share, after its stage-3 step
+        after = min(stage3, RANKING_AFTER_STEPS)
+        at = PROGRESS_DRAWS + (1 - PROGRESS_DRAWS - PROGRESS_RANKING) * (12 + after) / (12 + stage3)
+        assert sum(at < f <= at + PROGRESS_RANKING for f in seen) >= 3
+        if after < stage3:  # the remaining steps of the kept candidates, then the end
+            assert sum(f > at + PROGRESS_RANKING + 1e-9 for f in seen) == stage3 - after + 1
     _, _, quiet = force_aware_grasps(*args, **kw)
     torch.testing.assert_close(res.hand.vertices, quiet.hand.vertices, rtol=0, atol=0)
 

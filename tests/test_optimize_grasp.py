@@ -13,7 +13,12 @@ import torch
 
 from forcegrasp.model.optimize import OptimConfig, optimize_grasp
 from forcegrasp.model.optimize import losses as L
-from forcegrasp.model.optimize.optimizer import build_targets, pose_argument, stage1_registration
+from forcegrasp.model.optimize.optimizer import (
+    Prune,
+    build_targets,
+    pose_argument,
+    stage1_registration,
+)
 from forcegrasp.model.optimize.registration import axis_angle_to_matrix
 
 DATA = Path(__file__).parent / "data" / "optimize_known_grasp.json"
@@ -150,3 +155,32 @@ def test_penetration_sdf_matches_the_full_query_in_value_and_gradient(cube, marg
     assert torch.equal(part.grad, full.grad) and float(full.grad.abs().sum()) > 0
     plain = L.sdf_for_penetration(cube, pts, margin_m)  # no gradient asked: the plain query
     assert torch.equal(plain, ref.detach())
+
+
+@pytest.mark.parametrize("after", [9, 40])
+def test_pruning_keeps_rows_that_go_on_as_in_the_whole_batch(layer, cube, known, after) -> None:
+    """``Prune``: partway through stage 3 (or at its end, when it ends sooner) the chooser sees the
+    whole batch and names the rows to keep; those finish as they would have in the whole batch
+    (every term is per grasp and Adam's moments go with them; to float32 rounding: 1.5e-8 of
+    2e-8 relative here), in the chooser's order."""
+    cfg = OptimConfig(stage2_steps=15, stage3_steps=25, min_steps=100)  # no early stop
+    full = optimize_grasp(cube, known.maps, None, layer=layer, batch_size=4, seed=3, config=cfg)
+    seen: list[int] = []
+
+    def choose(hand) -> list[int]:
+        seen.append(hand.vertices.shape[0])
+        assert not hand.vertices.requires_grad
+        return [2, 0]
+
+    pruned = optimize_grasp(
+        cube, known.maps, None, layer=layer, batch_size=4, seed=3, config=cfg,
+        prune=Prune(after, choose),
+    )  # fmt: skip
+    assert seen == [4]
+    want = full.take([2, 0])
+    for k in ("global_orient", "hand_pose", "betas", "transl"):
+        torch.testing.assert_close(getattr(pruned, k), getattr(want, k), rtol=0, atol=1e-6)
+    torch.testing.assert_close(pruned.hand.vertices, want.hand.vertices, rtol=0, atol=1e-6)
+    assert pruned.steps["stage3"] == 25 and len(pruned.keypoints) == 2
+    np.testing.assert_allclose(pruned.losses["total"], want.losses["total"], rtol=1e-5)
+    torch.testing.assert_close(pruned.init["transl"], want.init["transl"], rtol=0, atol=0)

@@ -380,6 +380,45 @@ def weighted_total(terms: dict[str, torch.Tensor], cfg: OptimConfig) -> torch.Te
     )
 
 
+@dataclass(frozen=True)
+class Prune:
+    """Keep only some grasps of the batch partway through stage 3 (``optimize_grasp(prune=)``).
+
+    After ``after_steps`` steps of stage 3 (or at its end, if it ends sooner) ``choose`` gets the
+    batch's hands (a ``HandOutput`` of B grasps, no gradient) and returns the rows to go on with;
+    the others are dropped, and the kept ones continue as they would have in the whole batch
+    (every loss term is per grasp and Adam's moments are taken with them; the same to float32
+    rounding, since a smaller batch may sum in another order). The result then holds the kept
+    rows, in ``choose``'s order."""
+
+    after_steps: int
+    choose: Callable[[HandOutput], Sequence[int]]
+
+
+def take_targets(t: Targets, rows: torch.Tensor) -> Targets:
+    """The batch rows ``rows`` (long) of ``t``, in that order (the keypoint width K is kept)."""
+    return Targets(**{f: getattr(t, f)[rows] for f in t.__dataclass_fields__})
+
+
+def _take_adam_rows(
+    opt: torch.optim.Adam, params: list[torch.Tensor], rows: torch.Tensor
+) -> tuple[torch.optim.Adam, list[torch.Tensor]]:
+    """A new Adam over the rows ``rows`` of each of ``params`` (B, ...), its moments and step count
+    carried over, so that each kept row's next steps are those it would have taken in the batch."""
+    new = [q.detach()[rows].clone().requires_grad_(True) for q in params]
+    group = opt.param_groups[0]
+    out = torch.optim.Adam(new, lr=group["lr"], betas=group["betas"], eps=group["eps"])
+    for old, q in zip(params, new, strict=True):
+        st = opt.state.get(old)
+        if st:
+            out.state[q] = {
+                "step": st["step"].clone(),
+                "exp_avg": st["exp_avg"][rows].clone(),
+                "exp_avg_sq": st["exp_avg_sq"][rows].clone(),
+            }
+    return out, new
+
+
 def repeat_targets(t: Targets, times: int) -> Targets:
     """Each batch row of ``t`` repeated ``times`` times in a row (rows b * times + c)."""
     if times == 1:
@@ -493,6 +532,7 @@ def optimize_grasp(
     seed: int = 0,
     config: OptimConfig | None = None,
     progress: Callable[[float], None] | None = None,
+    prune: Prune | None = None,
 ) -> OptimResult:
     """Fit B hands to target maps on ``obj`` (the paper's two-stage initialisation + optimisation).
 
@@ -509,6 +549,8 @@ def optimize_grasp(
         progress: called after every Adam step with the share of the steps done (of
             ``stage2_steps + stage3_steps``; a stage that stops early skips ahead), and with 1.0 at
             the end. An exception it raises stops the optimisation (a cancelled job).
+        prune: keep only the rows ``prune.choose`` names partway through stage 3 (``Prune``); the
+            result then holds those rows, in that order.
 
     Returns:
         :class:`OptimResult`.
@@ -563,6 +605,27 @@ def optimize_grasp(
     stop = _EarlyStop(cfg)
     n3 = 0
     nn = None
+    pending = prune
+
+    def take_rows() -> None:
+        """Apply ``prune``: the chosen rows of every per-grasp state go on, the rest are dropped."""
+        nonlocal opt, params, go, tr, pose, betas, t, nn, go0, tr0, kps, stop, pending
+        assert pending is not None
+        with torch.no_grad():
+            now = layer(
+                global_orient=go, hand_pose=pose_argument(layer, pose), betas=betas, transl=tr
+            )
+        rows = torch.as_tensor(np.asarray(pending.choose(now), dtype=np.int64))
+        opt, params = _take_adam_rows(opt, params, rows)
+        go, tr, pose = params[0], params[1], params[2]
+        betas = params[3] if cfg.optimise_betas else betas.detach()[rows].requires_grad_(True)
+        t = take_targets(t, rows)
+        nn = None if nn is None else (nn[0][rows], nn[1][rows])
+        go0, tr0 = go0[rows], tr0[rows]
+        kps = [kps[int(r)] for r in rows]
+        stop = _EarlyStop(cfg)  # the batch mean it watches has changed
+        pending = None
+
     for step in range(cfg.stage3_steps):
         opt.zero_grad(set_to_none=True)
         out = layer(global_orient=go, hand_pose=pose_argument(layer, pose), betas=betas, transl=tr)
@@ -577,8 +640,12 @@ def optimize_grasp(
         n3 += 1
         report(cfg.stage2_steps + n3)
         history["stage3"].append(float(total.detach().mean()))
-        if stop.push(history["stage3"][-1]):
+        if pending is not None and n3 == pending.after_steps:
+            take_rows()
+        elif stop.push(history["stage3"][-1]):
             break
+    if pending is not None:  # stage 3 ended before the prune step
+        take_rows()
     steps["stage3"] = n3
 
     with torch.no_grad():
