@@ -31,9 +31,10 @@ import torch
 from forcegrasp.model.force_bins import ForceBins
 from forcegrasp.model.generator.network import ForceAwareGenerator
 from forcegrasp.model.gravity import gravity_from_direction
-from forcegrasp.model.methods.base import GenerationFailed, Progress, progress_span
+from forcegrasp.model.methods.base import GenerationFailed
 from forcegrasp.model.objects.frame import rotation_to_down, unit_gravity
 from forcegrasp.model.objects.types import GraspObject
+from forcegrasp.model.progress import Progress, progress_span
 
 CHECKPOINT_ENV = "FORCEGRASP_GENERATOR_CHECKPOINT"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "generator" / "data" / "force_aware.pt"

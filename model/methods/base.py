@@ -3,7 +3,6 @@ layer they share."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -11,22 +10,8 @@ import numpy as np
 
 from forcegrasp.model.hand.types import HandOutput
 from forcegrasp.model.objects.types import GraspObject
-
-Progress = Callable[[float], None]
-"""Called with the fraction of the work done, in [0, 1]."""
-
-
-def progress_span(progress: Progress | None, start: float, end: float) -> Progress | None:
-    """``progress`` for one part of the work: a share ``f`` of that part reports
-    ``start + (end - start) f`` (None when ``progress`` is None)."""
-    if progress is None:
-        return None
-    report = progress
-
-    def span(f: float) -> None:
-        report(start + (end - start) * f)
-
-    return span
+from forcegrasp.model.progress import Progress as Progress
+from forcegrasp.model.progress import progress_span as progress_span
 
 
 @dataclass

@@ -55,6 +55,7 @@ from forcegrasp.model.optimize.force_closure import (
 )
 from forcegrasp.model.optimize.optimizer import check_layer, pose_argument, select_keypoints_for
 from forcegrasp.model.optimize.preshapes import PRESHAPES
+from forcegrasp.model.progress import progress_span
 
 
 @dataclass
@@ -624,11 +625,7 @@ def synthesize(
     obj_pts = torch.as_tensor(obj.points, dtype=torch.float32)
     obj_nrm = torch.as_tensor(obj.normals, dtype=torch.float32)
     report = progress if callable(progress) else None
-    on_step = None
-    if report is not None:
-        # Optimisation is the bulk of the time: 95 % of the bar.
-        def on_step(s: float, r: Callable[[float], None] = report) -> None:
-            r(0.95 * s)
+    on_step = progress_span(report, 0.0, 0.95)  # optimisation is the bulk of the time
 
     bar = report is None and bool(progress)
     params, t_close = _optimise_pool(obj, layer, cands, g_unit, cfg, obj_pts, obj_nrm, on_step, bar)
@@ -640,7 +637,7 @@ def synthesize(
     t_check = time.perf_counter()
     t_retry = 0.0
     if cfg.hold_check:
-        on_check = None if report is None else (lambda f, r=report: r(0.96 + 0.02 * f))
+        on_check = progress_span(report, 0.96, 0.98)
         order = hold_checked_order(obj, out, recs, order, n, g_unit, cfg, on_check)
         t_check = time.perf_counter() - t_check
         rounds = 1
