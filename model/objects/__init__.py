@@ -25,11 +25,17 @@ from forcegrasp.model.objects.errors import (
 from forcegrasp.model.objects.load import load_object
 from forcegrasp.model.objects.mass import MassProperties
 from forcegrasp.model.objects.types import GraspObject
-from forcegrasp.model.objects.ycb import BENCHMARK_OBJECTS, TRAINING_OBJECTS, ycb_mesh_path
+from forcegrasp.model.objects.ycb import (
+    BENCHMARK_OBJECTS,
+    BLIND_OBJECTS,
+    TRAINING_OBJECTS,
+    ycb_mesh_path,
+)
 
 __all__ = [
     "ALL_ERRORS",
     "BENCHMARK_OBJECTS",
+    "BLIND_OBJECTS",
     "TRAINING_OBJECTS",
     "CorruptMeshError",
     "EmptyMeshError",
