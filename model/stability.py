@@ -692,8 +692,7 @@ def stability_energy_many(
     the result is padded to the largest size, in the input order."""
     bsz = len(problems)
     npts = max((len(pr[2]) for pr in problems), default=0)
-    sizes = np.array([len(pr[2]) for pr in problems], dtype=np.int64)
-    groups = np.ceil(np.log2(np.maximum(sizes, 1))).astype(np.int64)
+    groups = _size_groups([len(pr[2]) for pr in problems])
     if bsz > 1 and len(np.unique(groups)) > 1:
         parts = {int(gk): np.nonzero(groups == gk)[0] for gk in np.unique(groups)}
         res = {
@@ -750,12 +749,19 @@ def _padded(
     return p, n, f, mask
 
 
+def _size_groups(sizes: Sequence[int] | np.ndarray) -> np.ndarray:
+    """(B,) the size group of each contact count: counts up to the same power of two share one
+    (``stability_energy_many`` solves each group in its own batch)."""
+    s = np.asarray(sizes, dtype=np.int64)
+    return np.ceil(np.log2(np.maximum(s, 1))).astype(np.int64)
+
+
 def padded_widths(sizes: Sequence[int] | np.ndarray) -> np.ndarray:
     """(B,) the width each problem of one ``stability_energy_many`` call of these contact counts
     is padded to: the largest count among the call's problems in its size group (counts up to the
     same power of two)."""
     s = np.asarray(sizes, dtype=np.int64)
-    groups = np.ceil(np.log2(np.maximum(s, 1))).astype(np.int64)
+    groups = _size_groups(s)
     out = np.zeros_like(s)
     for gk in np.unique(groups):
         ids = groups == gk
@@ -785,15 +791,11 @@ def stability_energies_of_calls(
     energy = np.zeros(len(flat))
     for w in np.unique(widths):
         ids = np.flatnonzero(widths == w)
-        res = stability_energy_batch(
-            *_padded([flat[i] for i in ids], int(w)),
-            com=com,
-            gravity_mps2=gravity_mps2,
-            mu=mu,
-            mass=mass,
-            inertia=inertia,
-            allow_weak_gravity=allow_weak_gravity,
-        )
+        # problems of one padded width: a single size group, padded to ``w`` as in their own calls
+        res = stability_energy_many(
+            [flat[i] for i in ids], com=com, gravity_mps2=gravity_mps2, mu=mu, mass=mass,
+            inertia=inertia, allow_weak_gravity=allow_weak_gravity,
+        )  # fmt: skip
         energy[ids] = res.energy
     ends = np.cumsum([len(call) for call in calls])
     return np.split(energy, ends[:-1]) if len(calls) else []
