@@ -46,17 +46,16 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(1)
+    from _common import done_object_rotations, parse_shard
     from keypoint_force_trial import object_draws
 
     from forcegrasp.model.force_aware import force_keypoints
     from forcegrasp.model.optimize.assess import ranking_directions
-    from forcegrasp.model.stability import stability_energy_many
+    from forcegrasp.model.stability import default_inertia, stability_energy_many
 
     out = Path(args.out)
-    done = set()
-    if out.exists():
-        done = {(r["object"], r["rot"]) for r in map(json.loads, out.read_text().splitlines())}
-    shard = tuple(int(x) for x in args.shard.split("/"))
+    done = done_object_rotations(out)
+    shard = parse_shard(args.shard)
     dirs = ranking_directions()
     for name, i, obj, _seed, maps, _mean, g in object_draws(
         "full", args.rotations, args.seed, shard, 8
@@ -66,7 +65,7 @@ def main() -> int:
         t0 = time.perf_counter()
         sels = force_keypoints(g).many(obj, maps, list(range(8)))
         # the keypoint selection's own inertia: 0.4 m max |x - com|^2 over the object's samples
-        inertia = 0.4 * float((np.asarray(obj.points) ** 2).sum(axis=1).max())
+        inertia = float(default_inertia(np.asarray(obj.points, dtype=np.float64), np.zeros(3), 1.0))
         lines = []
         for d, kp in enumerate(sels):
             if kp is None:

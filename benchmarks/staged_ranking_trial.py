@@ -46,6 +46,7 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(1)
+    from _common import done_object_rotations, parse_shard
     from finish_trial import FITS, energy_order
     from keypoint_force_trial import object_draws
 
@@ -56,10 +57,8 @@ def main() -> int:
     from forcegrasp.model.optimize.assess import direction_energies
 
     out = Path(args.out)
-    done = set()
-    if out.exists():
-        done = {(r["object"], r["rot"]) for r in map(json.loads, out.read_text().splitlines())}
-    shard = tuple(int(x) for x in args.shard.split("/"))
+    done = done_object_rotations(out)
+    shard = parse_shard(args.shard)
     layer = HandLayer.default()
     offset_m, kw = FITS["s2pene"]
     for name, i, obj, seed, maps, _mean, g in object_draws(
