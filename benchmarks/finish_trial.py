@@ -168,7 +168,7 @@ def main() -> int:
         "under the -ranked methods' 16 directions as they solve them (assess.direction_energies)",
     )  # fmt: skip
     ap.add_argument(
-        "--shard", default="0/1", help="i/n: run the object rotations k with k % n == i"
+        "--shard", default="0/1", help="i/n: run the object rotations k with k %% n == i"
     )
     ap.add_argument("--out", default=None, help="JSON lines of every grasp")
     ap.add_argument(

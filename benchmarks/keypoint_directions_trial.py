@@ -37,7 +37,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--rotations", type=int, default=4)
-    ap.add_argument("--shard", default="0/1", help="i/n: object rotations k with k % n == i")
+    ap.add_argument("--shard", default="0/1", help="i/n: object rotations k with k %% n == i")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     sys.path.insert(0, "benchmarks")
