@@ -28,6 +28,14 @@ def load(pattern: str) -> dict[tuple, dict]:
     return {(r["seed"], r["object"], r["rot"], r["cand"]): r for r in rows}
 
 
+def candidate_groups(rows: dict[tuple, dict]) -> dict[tuple, list[int]]:
+    """``(seed, object, rot)`` -> the candidate indices ``rows`` (keyed as ``load``) hold for it."""
+    groups: dict[tuple, list[int]] = {}
+    for key in rows:
+        groups.setdefault(key[:3], []).append(key[3])
+    return groups
+
+
 def se(d: np.ndarray) -> float:
     """One standard error of the mean of ``d``."""
     return float(d.std(ddof=1) / np.sqrt(len(d)))
@@ -42,9 +50,7 @@ def choose(cands: list[dict], qp: str, depth: str) -> int:
 def main() -> None:
     staged = load(str(HERE / "rows_s*.jsonl"))
     final = load(str(HERE.parent / "candidates_trial" / "rows_s*.jsonl"))
-    groups: dict[tuple, list[int]] = {}
-    for key in staged:
-        groups.setdefault(key[:3], []).append(key[3])
+    groups = candidate_groups(staged)
     stages = sorted({int(k[6:]) for r in staged.values() for k in r if k.startswith("qp16_s")})
     rules: dict[str, list[dict]] = {"candidate 0 (force-aware)": [], "final hands (-ranked)": []}
     rules |= {f"after stage 2 + {s} stage-3 steps": [] for s in stages}

@@ -11,9 +11,7 @@ six directions in directions.
 from __future__ import annotations
 
 import numpy as np
-from analyse import HERE, KEYS, choose, load, se
-
-DEEP_MM = 5.0
+from analyse import DEEP_MM, HERE, KEYS, candidate_groups, choose, load, se
 
 
 def two_stage(stg: list[dict], k: int, keep: int) -> int:
@@ -26,9 +24,7 @@ def two_stage(stg: list[dict], k: int, keep: int) -> int:
 def main() -> None:
     staged = load(str(HERE / "rows_s*.jsonl"))
     final = load(str(HERE.parent / "candidates_trial" / "rows_s*.jsonl"))
-    groups: dict[tuple, list[int]] = {}
-    for key in staged:
-        groups.setdefault(key[:3], []).append(key[3])
+    groups = candidate_groups(staged)
     rules: dict[str, list[dict]] = {}
     for g, cs in sorted(groups.items(), key=str):
         if len(cs) < 8 or any((*g, c) not in final for c in range(8)):
